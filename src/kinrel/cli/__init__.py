@@ -50,16 +50,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _format_warning(message, category, filename, lineno, line=None):
-    return f"kinrel: warning: {message}\n"
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    warnings.formatwarning = _format_warning
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                return int(args.func(args) or 0)
+            finally:
+                for w in caught:
+                    sys.stderr.write(f"kinrel: warning: {w.message}\n")
     except KinrelError as exc:
         sys.stderr.write(f"kinrel: error: {exc}\n")
         return 2

@@ -1,0 +1,56 @@
+"""Batched FK throughput: kinrel's Numba chain kernel vs a vectorised NumPy DH product.
+
+Run: .venv/bin/python benchmarks/bench_fk.py
+"""
+import time
+
+import numpy as np
+
+from kinrel.kinematics import fk
+from kinrel.robots import get_robot
+
+
+def numpy_dh_fk(model, q_mech):
+    """Straightforward vectorised NumPy: one batched 4x4 DH matrix per joint, multiplied in turn."""
+    N = q_mech.shape[0]
+    T = np.broadcast_to(model.base, (N, 4, 4)).copy()
+    for i in range(model.n):
+        th = q_mech[:, i] + model.offset[i]
+        ct, st = np.cos(th), np.sin(th)
+        ca, sa = np.cos(model.alpha[i]), np.sin(model.alpha[i])
+        A = np.zeros((N, 4, 4))
+        A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * ca, st * sa, model.a[i] * ct
+        A[:, 1, 0], A[:, 1, 1], A[:, 1, 2], A[:, 1, 3] = st, ct * ca, -ct * sa, model.a[i] * st
+        A[:, 2, 1], A[:, 2, 2], A[:, 2, 3] = sa, ca, model.d[i]
+        A[:, 3, 3] = 1.0
+        T = T @ A
+    return T @ model.tool
+
+
+def best_of(f, repeat=5):
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = f()
+        ts.append(time.perf_counter() - t)
+    return min(ts), out
+
+
+def main():
+    m = get_robot("fanuc_lrmate200id7l")
+    rng = np.random.default_rng(0)
+    N = 1_000_000
+    qm = rng.uniform(m.limits[:, 0], m.limits[:, 1], size=(N, 6))
+    q = m.from_mechanical(qm)
+    fk(m, q[:10])  # compile
+    t_k, Tk = best_of(lambda: fk(m, q, limits="ignore"))
+    t_n, Tn = best_of(lambda: numpy_dh_fk(m, qm), repeat=3)
+    assert np.abs(Tk - Tn).max() < 1e-12
+    print(f"batched FK, FANUC LR Mate 200iD/7L, N = {N:,}")
+    print(f"  kinrel (numba chain kernel): {t_k:.3f} s  ({t_k / N * 1e9:.1f} ns/pose)")
+    print(f"  plain NumPy DH product     : {t_n:.3f} s  ({t_n / N * 1e9:.1f} ns/pose)")
+    print(f"  ratio NumPy / kinrel       : {t_n / t_k:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,65 @@
+"""Helpers shared by the sub-command modules (argument parsing and formatting only)."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import sys
+
+import numpy as np
+
+from .._validation import KinrelError
+
+
+def read_numeric_csv(path: str, name: str, ncols: int) -> np.ndarray:
+    """Rows of ``ncols`` numbers from a CSV file (``-`` = stdin); an optional header row is skipped."""
+    try:
+        text = sys.stdin.read() if path == "-" else open(path, encoding="utf-8").read()
+    except OSError as exc:
+        raise KinrelError(f"{name}: cannot read {path!r} ({exc.strerror})") from None
+    rows = []
+    for lineno, row in enumerate(csv.reader(io.StringIO(text)), start=1):
+        cells = [c.strip() for c in row if c.strip() != ""]
+        if not cells or cells[0].startswith("#"):
+            continue
+        try:
+            vals = [float(c) for c in cells]
+        except ValueError:
+            if not rows and lineno == 1 or (not rows and all(not _isnum(c) for c in cells)):
+                continue  # header
+            raise KinrelError(f"{name}: line {lineno}: expected {ncols} numbers, got {','.join(cells)!r}") from None
+        if len(vals) != ncols:
+            raise KinrelError(f"{name}: line {lineno}: expected {ncols} values, got {len(vals)}")
+        if not all(np.isfinite(vals)):
+            raise KinrelError(f"{name}: line {lineno}: expected finite numbers, got {','.join(cells)!r}")
+        rows.append(vals)
+    if not rows:
+        raise KinrelError(f"{name}: {path!r} holds no data rows")
+    return np.array(rows)
+
+
+def _isnum(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def dump_json(obj) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2) + "\n")
+
+
+def add_robot_argument(parser) -> None:
+    from ..robots import robot_names
+
+    parser.add_argument("robot", metavar="ROBOT", help=f"catalogue name ({', '.join(robot_names())})")
+
+
+def get_model(args):
+    from ..robots import get_robot
+
+    model = get_robot(args.robot)
+    if getattr(args, "mechanical", False):
+        model = model.with_joint_convention("mechanical")
+    return model
