@@ -63,9 +63,13 @@ def _fanuc(name: str, L2: float, L4: float, j3_max_deg: float, description: str)
         "zero": np.zeros(6),
         # controller convention (deg): J1 J2 J3 J4 J5 J6
         "home": _deg([0, 0, 0, 0, -90, 0]),
-        "compact": _deg([0, -20, 10, 0, -80, 0]),
-        "medium": _deg([0, 15, -10, 0, -80, 0]),
-        "extended": _deg([0, 50, -40, 0, -10, 0]),
+        # tool pointing straight down (J5 = -90 - J3), arm in the x-z plane:
+        # compact: elbow folded (45 deg from the folded singularity), wrist 0.28 m out (7L)
+        "compact": _deg([0, -20, -30, 0, -60, 0]),
+        # medium: elbow 60 deg from stretched, wrist 0.66 m out (7L)
+        "medium": _deg([0, 25, 0, 0, -90, 0]),
+        # extended: elbow 15 deg from the stretched singularity, wrist 0.77 m out (7L)
+        "extended": _deg([0, 50, 20, 0, -110, 0]),
     }
     return RobotModel(
         name=name,

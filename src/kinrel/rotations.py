@@ -44,6 +44,7 @@ __all__ = [
     "is_rotation",
     "make_transform",
     "invert_transform",
+    "wpr_rate_matrix",
 ]
 
 # |sin p| within this of 1 is treated as gimbal lock in matrix_to_wpr.
@@ -211,3 +212,19 @@ def invert_transform(T) -> np.ndarray:
     T = np.asarray(T, dtype=np.float64)
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
     return make_transform(Rt, -(Rt @ T[..., :3, 3:])[..., 0])
+
+
+def wpr_rate_matrix(wpr) -> np.ndarray:
+    """E(w, p, r) with ``omega_world = E @ d(w, p, r)`` for ``R = Rz(r) Ry(p) Rx(w)``; (..., 3, 3).
+
+    Columns: ``Rz(r) Ry(p) e_x``, ``Rz(r) e_y``, ``e_z``. det E = cos p: it is singular at
+    the gimbal lock ``p = +-pi/2``, which is why absolute W,P,R differences misbehave there.
+    """
+    a = as_float_array(wpr, "wpr", tail=(3,))
+    p, r = a[..., 1], a[..., 2]
+    cp, sp, cr, sr = np.cos(p), np.sin(p), np.cos(r), np.sin(r)
+    E = np.zeros(a.shape[:-1] + (3, 3))
+    E[..., 0, 0], E[..., 1, 0], E[..., 2, 0] = cr * cp, sr * cp, -sp
+    E[..., 0, 1], E[..., 1, 1] = -sr, cr
+    E[..., 2, 2] = 1.0
+    return E
