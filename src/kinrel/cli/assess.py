@@ -1,0 +1,73 @@
+"""``kinrel assess STUDY.toml``: reliability of each target of a study."""
+from __future__ import annotations
+
+import sys
+
+from .._validation import KinrelError
+from ._common import dump_json, progress_bar
+
+METHODS = ("analytic", "mc", "qmc", "lhs", "cv", "is", "subset", "form", "sorm", "auto")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "assess",
+        help="reliability of a study's targets",
+        description="Estimate R = P(pose in tolerance) for each target of a study file. JSON is SI.",
+    )
+    p.add_argument("study", metavar="STUDY.toml")
+    p.add_argument("--target", metavar="NAME", help="only this target")
+    p.add_argument("--method", choices=METHODS, help="estimator (default: the study's, else analytic)")
+    p.add_argument("--samples", type=int, metavar="N", help="exactly N samples (Monte Carlo; no stopping rule)")
+    p.add_argument("--ci-half-width", type=float, metavar="H", help="target 95%% CI half-width on R (default 5e-4)")
+    p.add_argument("--rel-ci", type=float, metavar="F", help="target relative half-width on 1 - R (rare events)")
+    p.add_argument("--seed", type=int, metavar="S", help="random seed")
+    p.add_argument("--json", action="store_true", help="machine-readable output (SI)")
+    p.set_defaults(func=run)
+
+
+def study_record(study) -> dict:
+    return {
+        "name": study.name,
+        "description": study.description,
+        "source": study.source,
+        "robot": study.model.name,
+        "targets": [t.name for t in study.targets],
+        "parameters": study.errors.table(),
+        "tolerance": study.tolerance.to_dict(),
+    }
+
+
+def run(args) -> int:
+    from ..reliability import assess
+    from ..study import load_study
+
+    if args.samples is not None and args.samples <= 0:
+        raise KinrelError(f"--samples: expected a positive integer, got {args.samples}")
+    if args.ci_half_width is not None and not (0 < args.ci_half_width < 0.5):
+        raise KinrelError(f"--ci-half-width: expected a number in (0, 0.5), got {args.ci_half_width:g}")
+    if args.rel_ci is not None and not (0 < args.rel_ci < 1):
+        raise KinrelError(f"--rel-ci: expected a number in (0, 1), got {args.rel_ci:g}")
+    study = load_study(args.study)
+    opts = {"samples": args.samples, "ci_half_width": args.ci_half_width, "rel_ci": args.rel_ci, "seed": args.seed}
+    with progress_bar(enabled=not args.json or sys.stderr.isatty()) as bar:
+        results = assess(study, target=args.target, method=args.method, progress=bar, **opts)
+    if args.json:
+        dump_json({"study": study_record(study), "results": [r.to_dict() for r in results]})
+        return 0
+    print(f"study: {study.name}  ({study.model.name}, {len(study.errors.names)} random parameters)")
+    if study.description:
+        print(f"  {study.description}")
+    head = f"  {'target':<12} {'method':<10} {'R':>10} {'95% CI':>23} {'R_pos':>10} {'R_ori':>10} {'1-R':>10} {'N':>10} {'time':>9}"
+    print(head)
+    for r in results:
+        ci = "" if r.ci is None else f"[{r.ci[0]:.6f}, {r.ci[1]:.6f}]"
+        fmt = lambda v: "" if v is None else f"{v:.6f}"  # noqa: E731
+        n = "" if r.samples is None else f"{r.samples:,}"
+        print(f"  {r.target:<12} {r.method:<10} {r.reliability:>10.6f} {ci:>23} {fmt(r.position_reliability):>10} "
+              f"{fmt(r.orientation_reliability):>10} {r.failure_probability:>10.3e} {n:>10} {r.elapsed_s * 1e3:>7.2f}ms")
+        for note in r.notes:
+            print(f"      note: {note}")
+        for w in r.warnings:
+            print(f"      warning: {w}")
+    return 0
