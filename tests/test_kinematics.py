@@ -216,7 +216,7 @@ def test_dexterity_measures():
     assert s.wrist == pytest.approx(0, abs=1e-12)
     assert np.isinf(condition_number(f, np.zeros(6)))
     s = singularity_distances(f, f.configuration("compact"))
-    assert s.wrist == pytest.approx(np.radians(80))
+    assert s.wrist == pytest.approx(np.radians(60))  # compact has J5 = -60 deg
     assert s.elbow > 0.1 and s.sigma_min > 0
 
 
