@@ -419,6 +419,20 @@ class ErrorModel:
         """The same errors on another model with the same parameter names (e.g. a new tool)."""
         return ErrorModel(model, self.names, self.means, self.laws, self.correlation, self.per_move)
 
+    def with_covariance(self, cov) -> "ErrorModel":
+        """The same parameters with normal laws of covariance ``cov`` (k, k) (e.g. a degraded Σq(t))."""
+        self.require_gaussian("with_covariance")
+        S = np.asarray(cov, dtype=float)
+        if S.shape != (self.size, self.size):
+            raise KinrelError(f"cov: expected shape ({self.size}, {self.size}), got {S.shape}")
+        s = np.sqrt(np.clip(np.diag(S), 0, None))
+        if np.any(s <= 0):
+            raise KinrelError("cov: expected positive variances on the diagonal")
+        C = S / np.outer(s, s)
+        C = 0.5 * (C + C.T)
+        np.fill_diagonal(C, 1.0)
+        return ErrorModel(self.model, self.names, self.means, tuple(Normal(x) for x in s), C, self.per_move)
+
     def scaled(self, factor: float) -> "ErrorModel":
         """Every deviation scaled by ``factor`` (means unchanged); used for degradation."""
         check_nonnegative(factor, "factor")

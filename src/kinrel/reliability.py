@@ -174,20 +174,17 @@ def register_estimator(name: str):
     return deco
 
 
-def _load_estimators() -> None:
-    # estimator modules register themselves on import
+def _load_estimators(method: str) -> None:
+    # estimator modules register themselves on import; Monte Carlo (Numba) only when asked for
     from . import analytic_estimator  # noqa: F401
 
-    try:
+    if method not in ESTIMATORS:
         from . import montecarlo  # noqa: F401
-    except ModuleNotFoundError as exc:  # not built yet
-        if exc.name != f"{__package__}.montecarlo":
-            raise
 
 
 def estimate(problem: Problem, method: str = "analytic", **options) -> ReliabilityResult:
     """Estimate R for a problem with the named method (see :data:`ESTIMATORS`)."""
-    _load_estimators()
+    _load_estimators(method)
     func = check_choice(method, "method", ESTIMATORS)
     return func(problem, **options)
 

@@ -345,7 +345,7 @@ def parse_study(raw: Mapping[str, Any], *, source: str = "<dict>") -> Study:
     """Validate a parsed TOML document and build the :class:`Study`."""
     if not isinstance(raw, Mapping):
         raise KinrelError("study: expected a table")
-    allowed = {"study", "robot", "tool", "base", "errors", "targets", "tolerance", "estimator"}
+    allowed = {"study", "robot", "tool", "base", "errors", "targets", "tolerance", "estimator", "degradation", "map", "trajectory", "report"}
     unknown = set(raw) - allowed
     if unknown:
         raise KinrelError(f"study: unknown section(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(allowed))}")
