@@ -19,9 +19,14 @@ _COMMANDS = (
     "fk",
     "ik",
     "assess",
+    "forecast",
     "weibull",
     "nhpp",
     "iso9283",
+    "compare",
+    "fit_errors",
+    "calibrate",
+    "report",
 )
 
 
