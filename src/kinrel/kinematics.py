@@ -72,24 +72,28 @@ def chain_pose(kinds, values, cidx, consts, R, p):
         _apply(kinds[e], values[e], R, p, cidx[e], consts)
 
 
+_BLOCK = 512
+
+
 @nb.njit(cache=True, parallel=True)
 def _fk_kernel(kinds, values, joints, cidx, consts, qm, out):
     N = qm.shape[0]
     E = kinds.shape[0]
-    for k in nb.prange(N):
-        vals = values.copy()
-        for e in range(E):
-            if joints[e] >= 0:
-                vals[e] += qm[k, joints[e]]
+    nblocks = (N + _BLOCK - 1) // _BLOCK
+    for b in nb.prange(nblocks):
+        vals = np.empty(E)
         R = np.empty((3, 3))
         p = np.empty(3)
-        chain_pose(kinds, vals, cidx, consts, R, p)
-        for r in range(3):
-            for c in range(3):
-                out[k, r, c] = R[r, c]
-            out[k, r, 3] = p[r]
-            out[k, 3, r] = 0.0
-        out[k, 3, 3] = 1.0
+        for k in range(b * _BLOCK, min(N, (b + 1) * _BLOCK)):
+            for e in range(E):
+                vals[e] = values[e] + (qm[k, joints[e]] if joints[e] >= 0 else 0.0)
+            chain_pose(kinds, vals, cidx, consts, R, p)
+            for r in range(3):
+                for c in range(3):
+                    out[k, r, c] = R[r, c]
+                out[k, r, 3] = p[r]
+                out[k, 3, r] = 0.0
+            out[k, 3, 3] = 1.0
 
 
 @nb.njit(cache=True, parallel=True)
