@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         study = load_study(args.study)
-        if checks.exists():
+        if checks.exists() and "degradation" not in study.raw:
             extra.update(accuracy_checks=checks, r_min=demo_r_min(study))
         print(f"kinrel demo: {study.name} — {study.description}")
         with progress_bar(enabled=True) as bar:

@@ -333,16 +333,30 @@ def _lifetime(study, targets: Sequence[TargetRun], failure_log, accuracy_checks,
         log = lt.read_failure_log(failure_log) if isinstance(failure_log, (str, Path)) else failure_log
         fit = lt.fit_power_law(log)
         nhpp = lt.nhpp_plot_data(log, fit)
-    if accuracy_checks is not None:
+    spec = None
+    if accuracy_checks is None and "degradation" in study.raw:
+        from .operational import degradation_spec
+
+        spec = degradation_spec(study)
+    if accuracy_checks is not None or spec is not None:
         from .analytic import probability
 
-        checks = dg.read_accuracy_checks(accuracy_checks) if isinstance(accuracy_checks, (str, Path)) else accuracy_checks
-        pre = dg.PAPER_DEGRADATION
-        dfit = dg.fit_degradation(checks.hours, checks.values, model="weibull", shape=pre.shape, scale=pre.scale)
-        notes.append(f"Degradation shape Φ(t): Weibull CDF with k = {pre.shape:g}, η = {pre.scale:g} h (the paper's "
-                     f"preset); gain β fitted to the accuracy checks; calibration keeps γ = {pre.gamma:g} of Σq.")
-        sigma0 = study.errors.covariance
-        model = dfit.to_model(sigma0, gamma=pre.gamma)
+        if spec is not None:
+            dfit = spec.fit
+            model = dg.CovarianceDegradation(study.errors.covariance, spec.gain, spec.shape, spec.scale,
+                                             gamma=spec.gamma, reset=spec.reset)
+            r_min = spec.r_min if r_min is None else r_min
+            horizon = spec.horizon if horizon is None else horizon
+            notes.append(f"Degradation from the study's [degradation] section: Φ(t) a Weibull CDF with k = {spec.shape:g}, "
+                         f"η = {spec.scale:g} h; gain β = {spec.gain:.4g} ({spec.source}); calibration keeps "
+                         f"γ = {spec.gamma:g} of Σq ({spec.reset} reset).")
+        else:
+            checks = dg.read_accuracy_checks(accuracy_checks) if isinstance(accuracy_checks, (str, Path)) else accuracy_checks
+            pre = dg.PAPER_DEGRADATION
+            dfit = dg.fit_degradation(checks.hours, checks.values, model="weibull", shape=pre.shape, scale=pre.scale)
+            notes.append(f"Degradation shape Φ(t): Weibull CDF with k = {pre.shape:g}, η = {pre.scale:g} h (the paper's "
+                         f"preset); gain β fitted to the accuracy checks; calibration keeps γ = {pre.gamma:g} of Σq.")
+            model = dfit.to_model(study.errors.covariance, gamma=pre.gamma)
         worst = min(targets, key=lambda t: min((r.reliability for r in t.results), default=1.0))
         target = worst.name
         J, mu = worst.distribution.jacobian, worst.distribution.mean
@@ -460,7 +474,7 @@ def run_study(
             done += 1
         out.append(TargetRun(p, p.first_order, tuple(results), cloud, source, sing, tuple(tw)))
     life = None
-    if failure_log is not None or accuracy_checks is not None:
+    if failure_log is not None or accuracy_checks is not None or "degradation" in study.raw:
         report("life data", 0.0)
         life = _lifetime(study, out, failure_log, accuracy_checks, r_min, horizon)
     meas = {}
@@ -824,7 +838,8 @@ def _lifetime_section(run: StudyRun, dpi: int) -> str:
         parts.append(_img(failure_curve(life.nhpp), "Cumulative failures with the fitted power-law NHPP N(t) = λ t^β, "
                                                       "and the binned failure intensity with u(t).", dpi))
     if life.reliability is not None:
-        rows = [["target (lowest R)", life.target], ["β fitted (relative growth)", f"{life.degradation_fit.relative_gain:.3f}"],
+        rows = [["target (lowest R)", life.target], ["β (relative growth)", "as given in the study" if life.degradation_fit is None
+                 else f"{life.degradation_fit.relative_gain:.3f} (fitted)"],
                 ["R_min", "—" if life.r_min is None else f"{life.r_min:g}"],
                 ["calibrations (h)", ", ".join(f"{c:.0f}" for c in life.calibrations) or "none needed"]]
         parts.append(_table(["degradation", "value"], rows))
