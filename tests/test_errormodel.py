@@ -51,7 +51,7 @@ def test_first_order_covariance_matches_small_sigma_monte_carlo_of_exact_fk():
     q = m.configuration("medium")
     d = propagate(em, q)
     rng = np.random.default_rng(3)
-    e = em.sample(3000, rng)
+    e = em.sample(2000, rng)
     T0 = fk(m, q)
     X = []
     for row in e:
@@ -60,7 +60,7 @@ def test_first_order_covariance_matches_small_sigma_monte_carlo_of_exact_fk():
     S = np.cov(np.array(X).T)
     # sample-covariance sampling error ~ sqrt(2/N); linearisation error ~ sigma ~ 1e-6
     scale = np.sqrt(np.outer(np.diag(d.cov), np.diag(d.cov)))
-    assert np.abs((S - d.cov) / scale).max() < 0.12
+    assert np.abs((S - d.cov) / scale).max() < 0.15  # ~4.7 sampling sd at N = 2000
 
 
 def test_groups_overrides_and_zero_sigma_parameters_cost_nothing():

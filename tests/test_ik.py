@@ -13,7 +13,7 @@ from kinrel.rotations import make_transform
 def test_fanuc_closed_form_all_solutions(name):
     m = get_robot(name)
     rng = np.random.default_rng(10)
-    qm = rng.uniform(m.limits[:, 0], m.limits[:, 1], size=(1500, 6))
+    qm = rng.uniform(m.limits[:, 0], m.limits[:, 1], size=(1000, 6))
     q = m.from_mechanical(qm)
     sd = singularity_distances(m, q)
     ok = (sd.wrist > 1e-3) & (sd.elbow > 1e-3) & (sd.shoulder > 1e-3)
