@@ -84,3 +84,27 @@ def test_malformed_toml_and_missing_file(tmp_path):
         load_study(tmp_path / "missing.toml")
     with pytest.raises(KinrelError, match=r"missing section \[targets\]"):
         parse("[robot]\nname='planar_2r'\n[errors.sigma_mm]\na_1=1\n[tolerance.position]\ntype='sphere'\nradius_mm=1")
+
+
+def test_datasheet_repeatability_sets_joint_sigmas():
+    from kinrel.errormodel import ISO9283_RP_FACTOR
+    from kinrel.propagation import propagate
+    text = """
+[robot]
+name = "fanuc_lrmate200id7l"
+[errors]
+repeatability_mm = 0.01
+repeatability_at = "medium"
+[[targets]]
+name = "t"
+configuration = "medium"
+[tolerance.position]
+type = "sphere"
+radius_mm = 0.05
+"""
+    s = parse(text)
+    assert s.errors.names == tuple(f"theta_{i}" for i in range(1, 7))
+    d = propagate(s.errors, s.targets[0].q)
+    assert np.sqrt(np.trace(d.position_cov) / 3) * ISO9283_RP_FACTOR == pytest.approx(1e-5, rel=1e-12)
+    with pytest.raises(KinrelError, match="repeatability_at"):
+        parse(text.replace('repeatability_at = "medium"\n', ""))

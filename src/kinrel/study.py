@@ -172,8 +172,21 @@ def _param_unit_check(name: str, unit: str, where: str):
 def _errors(model: RobotModel, raw: Mapping, where="errors") -> ErrorModel:
     if not isinstance(raw, Mapping):
         raise KinrelError(f"{where}: expected a table, got {raw!r}")
-    known = {"groups", "laws", "correlations", "per_move", "per_move_groups"}
+    known = {"groups", "laws", "correlations", "per_move", "per_move_groups", "repeatability_at"}
     sigma: dict[str, float] = {}
+    # a datasheet ISO 9283 repeatability -> equal joint-angle sigmas (theta_i) at a reference configuration
+    rp = _quantity(raw, "repeatability", "length", where, required=False)
+    if rp is not None:
+        from .errormodel import sigma_from_repeatability
+
+        at = raw.get("repeatability_at")
+        if at is None:
+            raise KinrelError(f"{where}.repeatability_at: name the configuration the datasheet RP refers to "
+                              f"(one of {', '.join(model.configurations)})")
+        s_theta = sigma_from_repeatability(model, model.configuration(at), rp)
+        for n in model.parameter_names:
+            if parameter_group(n) == "encoder":
+                sigma[n] = s_theta
     mean: dict[str, float] = {}
     # groups: manufacturing_mm, misalignment_deg, encoder_deg, tool_mm, tool_deg, base_mm, base_deg
     for key, value in (raw.get("groups") or {}).items():
@@ -195,6 +208,8 @@ def _errors(model: RobotModel, raw: Mapping, where="errors") -> ErrorModel:
         if key in known:
             continue
         base, unit = _split_unit(key)
+        if base == "repeatability" and unit is not None:
+            continue
         if base not in ("sigma", "mean") or unit is None:
             raise KinrelError(
                 f"{where}.{key}: unknown field; expected groups, sigma_<unit>, mean_<unit>, laws, correlations, per_move"
