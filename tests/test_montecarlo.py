@@ -1,0 +1,322 @@
+"""Monte Carlo estimators: exact anchors, sampler exactness, determinism, honesty.
+
+References are independent of kinrel's Monte Carlo code: chi-square closed forms
+(REFERENCE.md), scipy distributions, explicit FK of perturbed models, binomial coverage.
+"""
+import json
+import os
+import subprocess
+import sys
+import tracemalloc
+import warnings
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from kinrel import KinrelError, KinrelWarning
+from kinrel import domains as D
+from kinrel.errormodel import ErrorModel, Mixture, TruncatedNormal, Uniform
+from kinrel.kinematics import fk
+from kinrel.reliability import Problem, estimate
+from kinrel.robots import get_robot
+from kinrel.rotations import matrix_to_rotvec
+from kinrel.montecarlo import _kernel as K
+from kinrel.montecarlo import _special as S
+from kinrel.montecarlo import sample_deviations
+
+SIG = 1e-4
+ANCHORS = {1.0: 0.1987480, 2.0: 0.7385359, 3.0: 0.9707091}
+
+
+def _tool_problem(radius_sigmas, *, base=False, laws=None, correlations=None, domain=None):
+    """Errors only on translation elementaries: the deviation is exactly linear-Gaussian."""
+    m = get_robot("puma560")
+    pre = "base_" if base else "tool_"
+    sig = {pre + a: SIG for a in "xyz"}
+    em = ErrorModel.from_spec(m, sigma=sig, laws=laws, correlations=correlations)
+    q = np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.1])
+    dom = domain if domain is not None else D.Sphere(radius_sigmas * SIG)
+    return Problem(em, q, dom)
+
+
+def _fanuc_problem(cfg="medium"):
+    m = get_robot("fanuc_lrmate200id7l")
+    rng = np.random.default_rng(7)
+    sig = {}
+    for i in range(1, 7):
+        for p in ("theta", "alpha"):
+            sig[f"{p}_{i}"] = np.radians(rng.uniform(0.03, 0.07))
+        for p in ("a", "d"):
+            sig[f"{p}_{i}"] = rng.uniform(0.01, 0.05) * 1e-3
+    em = ErrorModel.from_spec(
+        m, sigma=sig, correlations=[("theta_2", "theta_3", 0.42), ("alpha_4", "alpha_5", 0.38), ("a_2", "d_4", -0.21)]
+    )
+    dom = D.Product(D.Cylinder(1e-3, 2e-3, "tool_z"), D.AngleBox(np.radians([3.0, 3.0, 3.0])))
+    return Problem(em, m.configuration(cfg), dom, cfg)
+
+
+def _covers(res, truth, slack=0.0):
+    return res.ci[0] - slack <= truth <= res.ci[1] + slack
+
+
+# ----------------------------------------------------------------------------- special functions
+def test_ndtri_ndtr_match_scipy_in_both_tails():
+    p = np.concatenate([np.logspace(-300, -1, 200), np.linspace(0.01, 0.99, 99), 1 - np.logspace(-16, -1, 50)])
+    ours = np.array([S.ndtri(v) for v in p])
+    ref = special.ndtri(p)
+    assert np.allclose(ours, ref, rtol=1e-13, atol=1e-13)
+    x = np.linspace(-37, 8, 301)
+    assert np.allclose([S.ndtr(v) for v in x], special.ndtr(x), rtol=1e-12, atol=0)
+
+
+def test_ziggurat_normals_are_standard_normal():
+    Z = np.empty((100_000, 2))
+    S.normals_block(np.uint64(12345), np.int64(0), Z, S.ZIG_X, S.ZIG_R)
+    z = Z.ravel()
+    assert stats.kstest(z, "norm").pvalue > 1e-3
+    assert abs(z.mean()) < 5 * 1 / np.sqrt(z.size)
+    assert abs(z.var() - 1) < 5 * np.sqrt(2 / z.size)
+    # tail beyond the ziggurat's base layer (r = 3.44): binomial check of P(|z| > 3.6)
+    p = 2 * stats.norm.sf(3.6)
+    k = np.count_nonzero(np.abs(z) > 3.6)
+    assert stats.binomtest(k, z.size, p).pvalue > 1e-3
+    assert abs(np.corrcoef(Z[:, 0], Z[:, 1])[0, 1]) < 0.015
+
+
+@pytest.mark.parametrize(
+    "law, ref",
+    [
+        (Uniform(2e-4), stats.uniform(-2e-4, 4e-4)),
+        (TruncatedNormal(1e-4, -0.5e-4, 2e-4), stats.truncnorm(-0.5, 2.0, scale=1e-4)),
+        (Mixture(0.3, (-1e-4, 0.5e-4), (0.4e-4, 0.8e-4)), None),
+    ],
+)
+def test_non_normal_laws_sampled_exactly(law, ref):
+    p = _tool_problem(3.0, laws={"tool_x": law})
+    X, _ = sample_deviations(p, 40_000, seed=3)
+    x = X[:, 0]  # tool_x error = dp_x exactly
+    cdf = ref.cdf if ref is not None else law.cdf
+    assert stats.kstest(x, cdf).pvalue > 1e-3
+    assert abs(x.mean() - law.offset) < 5 * law.std / np.sqrt(x.size)
+    assert abs(x.std() - law.std) < 0.02 * law.std
+    # quantiles through the njit copula path agree with scipy / the law's own ppf
+    u = np.array([1e-12, 1e-6, 0.01, 0.3, 0.5, 0.9, 1 - 1e-9])
+    codes, par = S.law_arrays((law,))
+    ours = np.array([S.law_quantile(codes[0], par[0], special.ndtri(v)) for v in u])
+    if ref is not None:
+        assert np.allclose(ours, ref.ppf(u), rtol=1e-9, atol=1e-15)
+    else:  # mixture: check the CDF (lower half) and the survival function (upper half) directly
+        w, (m1, m2), (s1, s2) = law.weight, law.means, law.sigmas
+        lower = w * stats.norm.cdf(ours, m1, s1) + (1 - w) * stats.norm.cdf(ours, m2, s2)
+        upper = w * stats.norm.sf(ours, m1, s1) + (1 - w) * stats.norm.sf(ours, m2, s2)
+        lo = u <= 0.5
+        assert np.allclose(lower[lo], u[lo], rtol=1e-10, atol=0)
+        assert np.allclose(upper[~lo], 1 - u[~lo], rtol=1e-6, atol=0)
+
+
+def test_gaussian_copula_correlation_is_exact():
+    rho = 0.6
+    p = _tool_problem(3.0, laws={"tool_x": Uniform(2e-4)}, correlations=[("tool_x", "tool_y", rho)])
+    X, _ = sample_deviations(p, 40_000, seed=4)
+    spearman = stats.spearmanr(X[:, 0], X[:, 1]).statistic
+    assert abs(spearman - 6 / np.pi * np.arcsin(rho / 2)) < 0.015
+
+
+def test_kernel_deviation_matches_explicit_fk_of_perturbed_arms():
+    p = _fanuc_problem("extended")
+    X, inside, E = sample_deviations(p, 50, seed=1, return_parameters=True)
+    m = p.model
+    Tn = fk(m, p.q)
+    for i in range(0, 50, 5):
+        T = fk(m.with_parameters(dict(zip(p.errors.names, E[i]))), p.q, limits="ignore")
+        dp = Tn[:3, :3].T @ (T[:3, 3] - Tn[:3, 3])
+        dw = matrix_to_rotvec(Tn[:3, :3].T @ T[:3, :3])
+        assert np.allclose(X[i], np.r_[dp, dw], atol=1e-14, rtol=0)
+    assert np.array_equal(inside, p.domain.contains(X))
+    # the sampled parameters have the model's covariance
+    X2, _, E2 = sample_deviations(p, 20_000, seed=2, return_parameters=True)
+    C = np.corrcoef(E2.T)
+    i, j = p.errors.names.index("theta_2"), p.errors.names.index("theta_3")
+    assert abs(C[i, j] - 0.42) < 0.03
+    assert np.allclose(E2.std(axis=0), p.errors.std, rtol=0.04)
+
+
+# ----------------------------------------------------------------------------- anchors
+@pytest.mark.parametrize("r", [1.0, 2.0, 3.0])
+@pytest.mark.parametrize("base", [False, True])
+def test_mc_chi2_anchors(r, base):
+    p = _tool_problem(r, base=base)
+    res = estimate(p, "mc", samples=1 << 18, seed=11, confidence=0.999, baselines=False)
+    assert res.samples == 1 << 18 and res.exact and res.model == "exact kinematics"
+    assert _covers(res, ANCHORS[r])
+    assert len(res.history) >= 1 and res.history[-1][0] == 1 << 18
+
+
+@pytest.mark.parametrize("method", ["qmc", "lhs"])
+def test_qmc_lhs_chi2_anchor(method):
+    p = _tool_problem(2.0)
+    res = estimate(p, method, seed=5, ci_half_width=2e-3, confidence=0.999, baselines=False)
+    assert _covers(res, ANCHORS[2.0])
+    assert res.half_width <= 2e-3
+
+
+def test_cv_exact_when_linear_and_reports_vrf():
+    pytest.importorskip("kinrel.analytic")
+    p = _tool_problem(2.0, base=True)
+    res = estimate(p, "cv", seed=1, baselines=False)
+    # the first-order model is exact here: Y == C for every sample
+    assert res.details["discordant"] == 0
+    assert abs(res.reliability - ANCHORS[2.0]) < 1e-6
+    assert _covers(res, ANCHORS[2.0])
+
+
+def test_cv_on_fanuc_matches_long_mc_and_reduces_variance():
+    pytest.importorskip("kinrel.analytic")
+    p = _fanuc_problem("extended")
+    ref = estimate(p, "mc", samples=1 << 21, seed=99, baselines=False)
+    res = estimate(p, "cv", seed=3, ci_half_width=5e-4, baselines=False)
+    assert res.details["variance_reduction"] > 20
+    assert res.samples < 200_000
+    # the two intervals (independent seeds) overlap
+    assert res.ci[0] <= ref.ci[1] and ref.ci[0] <= res.ci[1]
+    assert "first_order_bias" in res.details
+
+
+def test_table9_mc_agrees_with_analytic():
+    an = pytest.importorskip("kinrel.analytic")
+    m = get_robot("planar_2r")
+    em = ErrorModel.from_spec(m, sigma={"a_1": 0.2e-3, "a_2": 0.2e-3, "theta_1": np.radians(0.05 / 60), "theta_2": np.radians(0.07)})
+    p = Problem(em, m.configuration("table9"), D.circle(0.7e-3))
+    a = an.probability(p.domain, p.first_order.mean, p.first_order.cov)
+    assert abs(a.reliability - 0.9372) < 5e-5
+    res = estimate(p, "mc", seed=21, ci_half_width=5e-4, baselines=False)
+    assert _covers(res, a.reliability, a.error)
+
+
+def test_interval_coverage_on_repeated_runs():
+    p = _tool_problem(2.0)
+    cp = K.compile_errors(p)
+    from kinrel.montecarlo.stopping import wilson
+
+    hits = 0
+    runs = 200
+    for s in range(runs):
+        key, _ = S.seed_key(1000 + s)
+        c = K.count_inside(cp, key, 0, 2048).sum(axis=0)
+        lo, hi = wilson(int(c[0]), int(c[3]), 0.95)
+        hits += lo <= ANCHORS[2.0] <= hi
+    # 95 % intervals: binomial(200, 0.95) lies in [180, 200] with probability > 0.999
+    assert 180 <= hits <= 200
+
+
+# ----------------------------------------------------------------------------- determinism
+def test_same_seed_same_result_for_any_chunking():
+    p = _fanuc_problem("medium")
+    cp = K.compile_errors(p)
+    key, _ = S.seed_key(77)
+    whole = K.count_inside(cp, key, 0, 10 * K.BLOCK, linear=True)
+    parts = np.vstack([K.count_inside(cp, key, s * K.BLOCK, n * K.BLOCK, linear=True) for s, n in ((0, 3), (3, 1), (4, 6))])
+    assert np.array_equal(whole, parts)
+    X, _ = sample_deviations(p, 3000, seed=77)
+    X2, _ = sample_deviations(p, 1000, seed=77)
+    assert np.array_equal(X[:1000], X2)
+    r1 = estimate(p, "mc", samples=5 * K.BLOCK + 17, seed=77, baselines=False)
+    assert r1.reliability == (whole[:5, 0].sum() + _partial(cp, key)) / (5 * K.BLOCK + 17)
+
+
+def _partial(cp, key):
+    c = K.count_inside(cp, key, 5 * K.BLOCK, 17)
+    return int(c[0, 0])
+
+
+_SCRIPT = r"""
+import json, sys, numpy as np, warnings
+warnings.simplefilter("ignore")
+sys.path.insert(0, {tests!r})
+from test_montecarlo import _fanuc_problem
+from kinrel.reliability import estimate
+p = _fanuc_problem("medium")
+out = {{}}
+for m, kw in (("mc", dict(samples=50_000)), ("cv", dict(ci_half_width=1e-3)), ("is", dict(samples=300)), ("qmc", dict(samples=4096))):
+    r = estimate(p, m, seed=5, baselines=False, **kw)
+    out[m] = [r.reliability, r.samples]
+import numba
+out["threads"] = numba.get_num_threads()
+print(json.dumps(out))
+"""
+
+
+def test_identical_results_for_1_and_2_threads():
+    tests = os.path.dirname(__file__)
+    res = []
+    for n in ("1", "2"):
+        env = dict(os.environ, NUMBA_NUM_THREADS=n)
+        out = subprocess.run([sys.executable, "-c", _SCRIPT.format(tests=tests)], env=env, capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        res.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert res[0]["threads"] == 1
+    t1, t2 = res[0].pop("threads"), res[1].pop("threads")
+    assert t1 != t2 or t2 == 1
+    assert res[0] == res[1]
+
+
+def test_memory_bounded_for_large_runs():
+    p = _tool_problem(2.0)
+    estimate(p, "mc", samples=4096, seed=1, baselines=False)
+    tracemalloc.start()
+    estimate(p, "mc", samples=1 << 23, seed=1, baselines=False)
+    estimate(p, "qmc", samples=1 << 19, seed=1, baselines=False)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 64e6
+
+
+# ----------------------------------------------------------------------------- honesty
+def test_bad_inputs_raise():
+    p = _tool_problem(2.0)
+    for kw in (dict(samples=0), dict(samples=-5), dict(samples=1.5), dict(ci_half_width=0), dict(ci_half_width=-1e-3),
+               dict(max_samples=0), dict(time_budget=0), dict(confidence=1.0), dict(bogus=1), dict(seed="x")):
+        with pytest.raises(KinrelError):
+            estimate(p, "mc", **kw)
+    with pytest.raises(KinrelError):
+        sample_deviations(p, 0)
+    with pytest.raises(KinrelError):
+        estimate(_tool_problem(2.0, laws={"tool_x": Uniform(1e-4)}), "cv")
+
+
+def test_unreachable_target_warns_and_records():
+    p = _tool_problem(2.0)
+    with pytest.warns(KinrelWarning, match="not reached"):
+        r = estimate(p, "mc", ci_half_width=1e-5, max_samples=1 << 16, seed=1, baselines=False)
+    assert r.warnings and "not reached" in r.warnings[0]
+    assert r.details["converged"] is False
+    with pytest.warns(KinrelWarning, match="time_budget"):
+        r = estimate(p, "mc", ci_half_width=1e-6, time_budget=0.05, seed=1, baselines=False)
+    assert r.details["converged"] is False
+
+
+def test_progress_stability_and_history():
+    p = _tool_problem(2.0)
+    seen = []
+    r = estimate(p, "mc", seed=2, ci_half_width=3e-3, stability=True, progress=seen.append, baselines=False)
+    assert seen and set(seen[0]) == {"samples", "reliability", "half_width", "fraction"}
+    assert r.details["converged"] and r.details["stability"] <= 1e-3
+    ns = [h[0] for h in r.history]
+    assert ns == sorted(ns) and ns[-1] == r.samples
+    assert all(lo <= R <= hi for _, R, lo, hi in r.history)
+    r2 = estimate(p, "mc", seed=2, interval="clopper-pearson", samples=4096, baselines=False)
+    assert r2.ci[0] <= r2.reliability <= r2.ci[1]
+
+
+def test_baselines_and_auto():
+    pytest.importorskip("kinrel.analytic")
+    p = _fanuc_problem("compact")
+    r = estimate(p, "mc", seed=1, ci_half_width=2e-3)
+    b = r.details["baselines"]
+    assert b["joint_clearance"]["parameters"] == [f"theta_{i}" for i in range(1, 7)]
+    assert b["joint_clearance"]["reliability"] >= r.ci[0]  # fewer error sources
+    assert b["worst_case"]["reliability"] in (0.0, 1.0)
+    a = estimate(p, "auto", seed=2, baselines=False)
+    assert a.exact and a.details["auto"]["method_used"] == "cv" and a.ci is not None
+    assert a.ci[0] <= r.ci[1] + 1e-3 and r.ci[0] - 1e-3 <= a.ci[1]
