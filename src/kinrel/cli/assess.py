@@ -68,6 +68,16 @@ def run(args) -> int:
               f"{fmt(r.orientation_reliability):>10} {r.failure_probability:>10.3e} {n:>10} {r.elapsed_s * 1e3:>7.2f}ms")
         for note in r.notes:
             print(f"      note: {note}")
+        base = r.details.get("baselines") or {}
+        if "worst_case" in base and base["worst_case"].get("reliability") is not None:
+            print(f"      baseline: worst-case +-3 sigma stack-up R = {base['worst_case']['reliability']:g} (approximation)")
+        if "joint_clearance" in base:
+            jc = base["joint_clearance"]
+            ci = f" [{jc['ci'][0]:.6f}, {jc['ci'][1]:.6f}]" if jc.get("ci") else ""
+            print(f"      baseline: joint-clearance model (joint angles only) R = {jc['reliability']:.6f}{ci}")
+        if r.details.get("first_order_bias") is not None:
+            sig = "significant" if r.details.get("first_order_bias_significant") else "not significant"
+            print(f"      exact - first-order R = {r.details['first_order_bias']:+.2e} ({sig})")
         for w in r.warnings:
             print(f"      warning: {w}")
     return 0
