@@ -244,3 +244,12 @@ def test_model_validation_errors():
         fk(m, np.radians([0, 0, 0, 0, 130, 0]), limits="warn")
     with pytest.raises(KinrelError, match="unknown name"):
         m.with_parameters({"a_9": 1.0})
+
+
+def test_models_pickle_for_distributed_workers():
+    import pickle
+    m = get_robot("fanuc_lrmate200id7l").with_tool(make_transform(None, [0, 0, 0.1]))
+    m2 = pickle.loads(pickle.dumps(m))
+    q = m.configuration("extended")
+    np.testing.assert_array_equal(fk(m2, q), fk(m, q))
+    assert dict(m2.configurations).keys() == dict(m.configurations).keys()

@@ -227,6 +227,15 @@ class RobotModel:
         if self.ik is not None:
             check_choice(self.ik, "ik", ("fanuc",))
 
+    def __reduce__(self):
+        # pickle by the constructor arguments (the cached chains and the read-only
+        # mapping are rebuilt), so that models travel to Dask workers
+        from dataclasses import fields
+
+        kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
+        kwargs["configurations"] = dict(self.configurations)
+        return (_rebuild_model, (kwargs,))
+
     # ------------------------------------------------------------------ structure
     @property
     def n(self) -> int:
@@ -465,6 +474,10 @@ class RobotModel:
         if self.convention != "frame":
             out["dh"] = {k: getattr(self, k).tolist() for k in ("a", "d", "alpha", "offset", "beta")}
         return out
+
+
+def _rebuild_model(kwargs) -> "RobotModel":
+    return RobotModel(**kwargs)
 
 
 def _elem_T(kind: int, v: float) -> np.ndarray:
