@@ -1,0 +1,204 @@
+"""``kinrel map STUDY.toml``: a reliability map over two joints or a workspace plane.
+
+Grid and options come from the study's ``[map]`` section (docs/maps.md); flags override.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .._validation import KinrelError
+from ._common import dump_json, progress_bar
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "map",
+        help="reliability map over two joints or a workspace plane",
+        description="R over a grid of two joints (others fixed) or over a workspace plane at a fixed tool "
+        "orientation (best IK branch per cell). Unreachable cells are NaN. Output CSV: docs/maps.md.",
+    )
+    p.add_argument("study", metavar="STUDY.toml")
+    p.add_argument("--grid", choices=("joints", "plane"), help="map type (default: [map].type, else joints)")
+    p.add_argument("--target", metavar="NAME", help="reference configuration for the fixed joints (default: "
+                   "[map].reference, else the first target)")
+    p.add_argument("--joints", type=int, nargs=2, metavar=("A", "B"), help="1-based joint numbers (default 2 3)")
+    p.add_argument("--range-deg", type=float, nargs=4, metavar=("LO_A", "HI_A", "LO_B", "HI_B"),
+                   help="joint ranges (deg; default: the joint limits)")
+    p.add_argument("--size", type=int, nargs=2, metavar=("N_A", "N_B"), help="grid size (default 50 50)")
+    p.add_argument("--origin-mm", type=float, nargs=3, metavar=("X", "Y", "Z"), help="plane origin (mm)")
+    p.add_argument("--axis-u", type=float, nargs=3, metavar=("X", "Y", "Z"), help="first in-plane axis (default x)")
+    p.add_argument("--axis-v", type=float, nargs=3, metavar=("X", "Y", "Z"), help="second in-plane axis (default y)")
+    p.add_argument("--range-mm", type=float, nargs=4, metavar=("U_LO", "U_HI", "V_LO", "V_HI"),
+                   help="plane coordinate ranges (mm)")
+    p.add_argument("--wpr-deg", type=float, nargs=3, metavar=("W", "P", "R"), help="tool orientation (deg)")
+    p.add_argument("--method", choices=("analytic", "cv", "mc"), help="analytic (default) or Monte-Carlo corrected")
+    p.add_argument("--ci-half-width", type=float, metavar="H", help="target 95%% half-width per cell (default 1e-3)")
+    p.add_argument("--seed", type=int, metavar="S", help="random seed (default 0)")
+    p.add_argument("--r-min", type=float, metavar="R", help="pre-screening: report the region with R >= R")
+    add_scale_out(p)
+    p.add_argument("--json", action="store_true", help="machine-readable summary on stdout (SI)")
+    p.set_defaults(func=run)
+
+
+def add_scale_out(p) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, metavar="N", help="run on a local Dask cluster of N worker processes")
+    g.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster (tcp://host:port)")
+    p.add_argument("--chunk-size", type=int, metavar="N", help="items per chunk")
+    p.add_argument("--out", metavar="PATH", help="output: FILE.csv / FILE.npz, or a directory (map.csv, map.npz); "
+                   "finished chunks are kept beside it for --resume")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run with the same --out")
+    p.add_argument("--max-chunks", type=int, metavar="N", help="compute at most N chunks now, then stop (resumable)")
+
+
+def out_paths(out: str | None, default_name: str):
+    """(result file(s), chunk directory) for --out."""
+    if out is None:
+        return [], None
+    p = Path(out)
+    if p.suffix.lower() in (".csv", ".npz"):
+        return [p], Path(str(p) + ".chunks")
+    return [p / f"{default_name}.csv", p / f"{default_name}.npz"], p / "chunks"
+
+
+def check_common(args) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise KinrelError(f"--workers: expected an integer >= 1, got {args.workers}")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise KinrelError(f"--chunk-size: expected an integer >= 1, got {args.chunk_size}")
+    if args.max_chunks is not None and args.max_chunks < 0:
+        raise KinrelError(f"--max-chunks: expected an integer >= 0, got {args.max_chunks}")
+    if args.resume and args.out is None:
+        raise KinrelError("--resume: needs --out (the output of the interrupted run)")
+    if getattr(args, "ci_half_width", None) is not None and not 0 < args.ci_half_width < 0.5:
+        raise KinrelError(f"--ci-half-width: expected a number in (0, 0.5), got {args.ci_half_width:g}")
+    if getattr(args, "r_min", None) is not None and not 0 <= args.r_min <= 1:
+        raise KinrelError(f"--r-min: expected a number in [0, 1], got {args.r_min:g}")
+
+
+def section(study, name: str) -> dict:
+    from ..study import to_si
+
+    raw = study.raw.get(name, {})
+    if not isinstance(raw, dict):
+        raise KinrelError(f"{name}: expected a table")
+    return to_si(raw, name)
+
+
+_MAP_KEYS = {"type", "joints", "range", "plane_range", "size", "reference", "origin", "axis_u", "axis_v", "wpr", "method",
+             "ci_half_width", "seed", "r_min", "chunk_size"}
+
+
+def _pairs(v, where):
+    a = np.asarray(v, dtype=float)
+    if a.shape == (4,):
+        a = a.reshape(2, 2)
+    if a.shape != (2, 2):
+        raise KinrelError(f"{where}: expected [[lo, hi], [lo, hi]], got {v!r}")
+    return a
+
+
+def run(args) -> int:
+    from ..distributed import RunInterrupted
+    from ..maps import joint_map, plane_map
+    from ..rotations import wpr_to_matrix
+    from ..study import load_study
+
+    check_common(args)
+    study = load_study(args.study)
+    cfg = section(study, "map")
+    unknown = set(cfg) - _MAP_KEYS
+    if unknown:
+        raise KinrelError(f"map: unknown field(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(_MAP_KEYS))} "
+                          "(lengths/angles with a unit suffix)")
+    kind = args.grid or cfg.get("type", "joints")
+    if kind not in ("joints", "plane"):
+        raise KinrelError(f"map.type: expected 'joints' or 'plane', got {kind!r}")
+    size = args.size or cfg.get("size", [50, 50])
+    if len(size) != 2:
+        raise KinrelError(f"size: expected two grid sizes, got {size!r}")
+    for k, s in enumerate(size):
+        if isinstance(s, bool) or int(s) != s or s <= 0:
+            raise KinrelError(f"--size: expected grid sizes >= 1, got {size[0]} x {size[1]}")
+    size = [int(s) for s in size]
+    method = args.method or cfg.get("method", "analytic")
+    h = args.ci_half_width if args.ci_half_width is not None else float(cfg.get("ci_half_width", 1e-3))
+    seed = args.seed if args.seed is not None else cfg.get("seed", 0)
+    r_min = args.r_min if args.r_min is not None else cfg.get("r_min")
+    files, chunks = out_paths(args.out, "map")
+    common = dict(method=method, ci_half_width=h, seed=seed, workers=args.workers, scheduler=args.scheduler,
+                  out=chunks, resume=args.resume, max_chunks=args.max_chunks,
+                  chunk_size=args.chunk_size or cfg.get("chunk_size"),
+                  metadata={"study": study.name, "source": study.source})
+    try:
+        with progress_bar(enabled=True) as bar:
+            if kind == "joints":
+                ref = args.target or cfg.get("reference")
+                q_ref = study.target(ref).q if ref is not None else study.targets[0].q
+                joints = args.joints or cfg.get("joints", [2, 3])
+                rng = None
+                if args.range_deg is not None:
+                    rng = np.radians(np.asarray(args.range_deg).reshape(2, 2))
+                elif "range" in cfg:
+                    rng = _pairs(cfg["range"], "map.range")
+                m = joint_map(study.errors, study.tolerance, q_ref, tuple(int(j) for j in joints), rng, size,
+                              progress=bar, **common)
+            else:
+                origin = np.asarray(args.origin_mm, float) * 1e-3 if args.origin_mm else np.asarray(cfg.get("origin", [0, 0, 0.3]), float)
+                au = args.axis_u or cfg.get("axis_u", [1, 0, 0])
+                av = args.axis_v or cfg.get("axis_v", [0, 1, 0])
+                rng = (np.asarray(args.range_mm, float).reshape(2, 2) * 1e-3 if args.range_mm
+                       else _pairs(cfg.get("plane_range", [[-0.9, 0.9], [-0.9, 0.9]]), "map.plane_range"))
+                wpr = np.radians(args.wpr_deg) if args.wpr_deg else np.asarray(cfg.get("wpr", [math.pi, 0, 0]), float)
+                m = plane_map(study.errors, study.tolerance, wpr_to_matrix(wpr), origin, (au, av), rng, size,
+                              progress=bar, **common)
+    except RunInterrupted as exc:
+        if args.json:
+            dump_json({"status": "incomplete", "message": str(exc), "chunks": exc.n_chunks,
+                       "chunks_computed": len(exc.computed), "chunks_loaded": len(exc.loaded),
+                       "computed_chunk_ids": list(exc.computed), "out": exc.out})
+        else:
+            sys.stderr.write(f"kinrel: {exc}\n")
+        return 3
+    for f in files:
+        f.parent.mkdir(parents=True, exist_ok=True)
+        (m.to_npz if f.suffix.lower() == ".npz" else m.to_csv)(f)
+    summ = m.summary(r_min)
+    summ["files"] = [str(f) for f in files]
+    if args.json:
+        dump_json({"status": "complete", "study": study.name, **summ})
+        return 0
+    print_summary(study, m, summ)
+    return 0
+
+
+def print_summary(study, m, summ) -> None:
+    deg = m.kind == "joints"
+    conv = (lambda v: f"{math.degrees(v):8.2f} deg") if deg else (lambda v: f"{v * 1e3:8.1f} mm")
+    n0, n1 = m.shape
+    print(f"study: {study.name}  ({study.model.name})  {m.kind} map {n0} x {n1}, method {m.method}")
+    print(f"  axes: {m.axis_names[0]} {conv(m.axes[0][0])} .. {conv(m.axes[0][-1])};  "
+          f"{m.axis_names[1]} {conv(m.axes[1][0])} .. {conv(m.axes[1][-1])}")
+    print(f"  reachable cells: {summ['reachable']} of {summ['cells']}")
+    if summ["reachable"]:
+        for label in ("best", "worst"):
+            c = summ[label]
+            print(f"  {label:<5}: R = {c['reliability']:.6f} at {m.axis_names[0]} = {conv(c[m.axis_names[0]])}, "
+                  f"{m.axis_names[1]} = {conv(c[m.axis_names[1]])}"
+                  + (f", branch {c['branch']}" if c["branch"] else "") + f"  (limited by {c['limiting']})")
+        lc = summ["limiting_counts"]
+        print(f"  limiting factor: position in {lc['position']} cells, orientation in {lc['orientation']}")
+        if m.method != "analytic":
+            print(f"  samples: {summ['samples_total']:,} in all, largest half-width {summ['half_width_max']:.2e}")
+    if "region" in summ:
+        r = summ["region"]
+        print(f"  R >= {r['r_min']}: {r['cells']} cells ({100 * r['fraction_of_reachable']:.1f}% of the reachable ones)")
+    md = summ["metadata"]
+    print(f"  chunks: {md.get('chunks')} ({md.get('chunks_computed')} computed, {md.get('chunks_loaded')} resumed) "
+          f"on {md.get('run_on')}, {md.get('elapsed_s', 0):.2f} s")
+    for f in summ.get("files", []):
+        print(f"  wrote {f}")
