@@ -10,7 +10,8 @@ Everything is measured in this one run on this machine and printed as ratios:
    0.01-0.05 mm, rho(theta2, theta3) = 0.42, rho(alpha4, alpha5) = 0.38,
    rho(a2, d4) = -0.21): kinrel ``mc`` kernel vs a chunked vectorised NumPy
    implementation of the same computation (numpy Generator, Cholesky, batched 4x4 DH
-   products, the domain's vectorised ``contains``);
+   products, the domain's vectorised ``contains``), with the kernel's single-thread and
+   control-variate costs and the position / orientation parts counted in the same samples;
 2. time to a 95 % half-width of 5e-4 on the compact/medium/extended configurations:
    kinrel ``auto`` (wall time of the call, compilation excluded) vs plain NumPy MC, whose
    N is fixed by the binomial variance (N = z^2 R (1-R) / hw^2) times its measured cost per
@@ -22,6 +23,7 @@ import math
 import time
 import warnings
 
+import numba
 import numpy as np
 
 from kinrel import domains as D
@@ -110,11 +112,19 @@ def main():
     K.count_inside(cp, key, 0, 4096)  # compile
     Nk = 1 << 23
     tk, c = best(lambda: K.count_inside(cp, key, 0, Nk).sum(axis=0))
+    nthreads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    t1, _ = best(lambda: K.count_inside(cp, key, 0, Nk // 4))
+    numba.set_num_threads(nthreads)
+    tl, _ = best(lambda: K.count_inside(cp, key, 0, Nk // 4, linear=True))
     Nn = 1 << 17
     tn, rn = best(lambda: numpy_mc(pm, Nn), repeat=2)
     ns_k, ns_n = tk / Nk * 1e9, tn / Nn * 1e9
     print("\n1. exact sampling + FK + membership, FANUC 7L medium, insertion tolerance (24 errors)")
-    print(f"   kinrel fused kernel : {ns_k:8.1f} ns/sample  (N = {Nk:,}, R = {c[0] / c[3]:.5f})")
+    print(f"   kinrel fused kernel : {ns_k:8.1f} ns/sample  (N = {Nk:,}, {nthreads} threads, R = {c[0] / c[3]:.5f};"
+          f" position part {c[4] / c[3]:.5f}, orientation part {c[5] / c[3]:.5f}, same samples)")
+    print(f"     one thread        : {t1 / (Nk // 4) * 1e9:8.1f} ns/sample;"
+          f" with the first-order control variate: {tl / (Nk // 4) * 1e9:.1f} ns/sample")
     print(f"   plain NumPy         : {ns_n:8.1f} ns/sample  (N = {Nn:,}, R = {rn:.5f})")
     print(f"   throughput ratio    : {ns_n / ns_k:8.1f}x")
     # --- 2. time to +-5e-4
@@ -133,6 +143,7 @@ def main():
             f"   {cfg:9s} R = {R:.5f} [{r.ci[0]:.5f}, {r.ci[1]:.5f}] via {r.details['auto']['method_used']}"
             f" (N = {r.samples:,}, VRF = {r.details.get('variance_reduction', float('nan')):.3g}): {tka:.3f} s;"
             f" NumPy MC needs N = {n_np:,.0f} -> {t_np:.1f} s; ratio {t_np / tka:.0f}x;"
+            f" R_position = {r.position_reliability:.5f}, R_orientation = {r.orientation_reliability:.5f};"
             f" first-order R = {r.details.get('first_order', float('nan')):.5f},"
             f" bias exact - first order = {r.details.get('first_order_bias', float('nan')):+.2e}"
         )

@@ -5,9 +5,9 @@ import pytest
 from kinrel import KinrelError
 from kinrel.domains import (
     AngleBox, Box, Cone, Coupled, Cylinder, Ellipsoid, GeodesicBall, Intersection, Predicate, Product, Sphere,
-    as_deviation, circle, from_dict, margin_encoded,
+    as_deviation, circle, contains_encoded, contains_lanes, from_dict, margin_encoded,
 )
-from kinrel.rotations import matrix_to_rotvec, rotx, wpr_to_matrix
+from kinrel.rotations import matrix_to_rotvec, rotvec_to_matrix, rotx, wpr_to_matrix
 
 DEG = np.pi / 180
 
@@ -56,6 +56,45 @@ def test_margin_encoded_agrees_with_vectorised_margin(d):
     np.testing.assert_allclose(me, m, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(d.contains(x), m >= 0)
     assert 0 < d.contains(x).mean() < 1  # the sample straddles the boundary
+
+
+def _hard_points(n=2000, seed=3):
+    """Large rotations (up to pi), gimbal lock (P = +-90 deg) and the usual small ones."""
+    rng = np.random.default_rng(seed)
+    x = _points(n, seed)
+    big = rng.normal(size=(n // 4, 3))
+    big *= (rng.uniform(0, np.pi, n // 4) / np.linalg.norm(big, axis=1))[:, None]
+    lock = matrix_to_rotvec(wpr_to_matrix(np.c_[rng.normal(0, 0.03, 100), np.full(100, np.pi / 2), rng.normal(0, 0.03, 100)]))
+    x[: n // 4, 3:] = big
+    x[n // 4: n // 4 + 100, 3:] = lock
+    return x
+
+
+@pytest.mark.parametrize("d", _all_domains() + [AngleBox(np.radians([3, 95, 200])), Cone(np.pi), GeodesicBall(np.pi)],
+                         ids=lambda d: type(d).__name__)
+def test_numba_membership_paths_agree_with_contains(d):
+    """contains_encoded (early exit) and contains_lanes (on R_dev itself, by group) give the
+    Python membership, away from the boundary (rounding)."""
+    x = np.concatenate([_points(), _hard_points()])
+    codes, params = d.encode()
+    m = d.margin(x)
+    clear = np.abs(m) > 1e-12
+    ce = np.array([contains_encoded(codes, params, xi) for xi in x])
+    np.testing.assert_array_equal(ce[clear], (m >= 0)[clear])
+    P = np.concatenate([rotvec_to_matrix(x[:, 3:]).reshape(-1, 9), x[:, :3]], axis=1).T.copy()
+    F = np.zeros((3, x.shape[0]), dtype=bool)
+    contains_lanes(codes, params, P, F)
+    np.testing.assert_array_equal(F[2][clear], (m >= 0)[clear])
+    prims = d.primitives()
+    for g, kind in ((0, "position"), (1, "orientation")):
+        part = [p for p in prims if p.kind == kind]
+        want = np.ones(x.shape[0], bool)
+        mp = np.full(x.shape[0], np.inf)
+        for p in part:
+            want &= p.contains(x)
+            mp = np.minimum(mp, p.margin(x))
+        ok = np.abs(mp) > 1e-12
+        np.testing.assert_array_equal(F[g][ok], want[ok])
 
 
 @pytest.mark.parametrize("d", _all_domains(), ids=lambda d: type(d).__name__)

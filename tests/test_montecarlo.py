@@ -183,6 +183,45 @@ def test_cv_on_fanuc_matches_long_mc_and_reduces_variance():
     assert "first_order_bias" in res.details
 
 
+def _split_problem():
+    """Tool translations (isotropic, sigma SIG) and a tool rotation error (sigma 1 mrad):
+    |dp| and the deviation angle |dw| are independent with closed-form laws."""
+    m = get_robot("puma560")
+    em = ErrorModel.from_spec(m, sigma={"tool_x": SIG, "tool_y": SIG, "tool_z": SIG, "tool_rz": 1e-3})
+    q = np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.1])
+    return Problem(em, q, D.Product(D.Sphere(2.0 * SIG), D.GeodesicBall(1.5e-3)))
+
+
+@pytest.mark.parametrize("method", ["mc", "qmc", "lhs", "cv"])
+def test_position_and_orientation_reliabilities_from_the_same_samples(method):
+    p = _split_problem()
+    r_pos, r_ori = ANCHORS[2.0], special.erf(1.5 / np.sqrt(2.0))  # chi_3 CDF at 2, 2 Phi(1.5) - 1
+    kw = dict(samples=1 << 17) if method in ("mc", "cv") else dict(ci_half_width=2e-3)
+    if method == "cv":
+        pytest.importorskip("kinrel.analytic")
+    res = estimate(p, method, seed=3, confidence=0.999, baselines=False, **kw)
+    for val, ci, truth in ((res.position_reliability, res.details["position_ci"], r_pos),
+                           (res.orientation_reliability, res.details["orientation_ci"], r_ori)):
+        assert ci[0] <= val <= ci[1]
+        assert ci[0] <= truth <= ci[1]
+    assert _covers(res, r_pos * r_ori)  # independent parts: R = R_P R_O
+    if method == "mc":
+        # inside both <= inside each part, sample by sample (same samples)
+        assert res.reliability <= min(res.position_reliability, res.orientation_reliability)
+        X, inside = sample_deviations(p, 1 << 17, seed=3)
+        assert res.reliability == inside.mean()
+        assert res.position_reliability == np.mean(np.linalg.norm(X[:, :3], axis=1) <= 2.0 * SIG)
+
+
+def test_parts_not_reported_for_coupled_domains():
+    p = _tool_problem(2.0, domain=D.Coupled(2.0 * SIG, 0.05))
+    res = estimate(p, "mc", samples=1 << 14, seed=1, baselines=False)
+    assert res.position_reliability is None and res.orientation_reliability is None
+    p = _tool_problem(2.0)  # position only: the orientation part is certain
+    res = estimate(p, "mc", samples=1 << 14, seed=1, baselines=False)
+    assert res.orientation_reliability == 1.0 and res.position_reliability == res.reliability
+
+
 def test_table9_mc_agrees_with_analytic():
     an = pytest.importorskip("kinrel.analytic")
     m = get_robot("planar_2r")
@@ -240,7 +279,7 @@ p = _fanuc_problem("medium")
 out = {{}}
 for m, kw in (("mc", dict(samples=50_000)), ("cv", dict(ci_half_width=1e-3)), ("is", dict(samples=300)), ("qmc", dict(samples=4096))):
     r = estimate(p, m, seed=5, baselines=False, **kw)
-    out[m] = [r.reliability, r.samples]
+    out[m] = [r.reliability, r.samples, r.position_reliability, r.orientation_reliability]
 import numba
 out["threads"] = numba.get_num_threads()
 print(json.dumps(out))

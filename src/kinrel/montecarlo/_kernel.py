@@ -18,7 +18,14 @@
 Each sample's standard normals come from a counter-based stream keyed by (seed, global
 sample index) (see :mod:`._special`), so every kernel gives bit-identical results for
 the same seed whatever the chunking or the thread count; the Monte Carlo counts are
-integers summed per 4096-sample block.
+integers summed per 4096-sample block (exact inside, first-order inside, both, samples,
+and inside the domain's position / orientation primitives, from the same samples).
+
+The sampling kernels run 64 samples at a time in lanes (see "lane kernels" below): no
+allocation per sample (scratch per 4096-sample block), membership tested on ``R_dev``
+itself by :func:`kinrel.domains.contains_lanes`, and each lane's arithmetic identical to
+the one-sample helpers (``_params_from_z``, ``_pose``, ``_deviation``) that the
+rare-event code uses.
 """
 from __future__ import annotations
 
@@ -32,11 +39,17 @@ from .._validation import KinrelError
 from ..kinematics import fk, parameter_jacobian
 from ..model import CONST, RX, RY, RZ, TX, TY, TZ
 from ._special import (
+    _MASK7,
+    _S11,
+    _TWO53,
+    GOLDEN,
     NORMAL,
     ZIG_R,
     ZIG_X,
+    _zig_slow,
     law_arrays,
     law_quantile,
+    mix64,
     ndtri,
     seed_key,
     std_normal,
@@ -44,6 +57,9 @@ from ._special import (
 )
 
 BLOCK = 4096  # samples per RNG block / per count record
+# |d| below which cos/sin of a rotation deviation come from their series to d^6 / d^7:
+# the first omitted terms, d^8/8! and d^9/9! (relative), are below 1e-18 at 0.02 rad
+SERIES_MAX = 0.02
 
 
 # ----------------------------------------------------------------------------- compile
@@ -204,7 +220,7 @@ def linear_domain(domain) -> tuple:
 
 
 # ----------------------------------------------------------------------------- njit core
-from ..domains import margin_encoded  # noqa: E402  (the domain owner's Numba margin)
+from ..domains import _nb_margin, contains_lanes, margin_encoded  # noqa: E402,F401  (the domains' Numba side)
 
 
 @nb.njit(cache=True, inline="always")
@@ -232,7 +248,7 @@ def _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, p):
 
     The rotation and position live in scalars (registers) while the chain is applied;
     a perturbed rotation by ``v0 + d`` uses the stored cos/sin of ``v0`` and a series
-    for the small ``d`` (sin/cos only when |d| >= 2e-3).
+    for the small ``d`` (sin/cos only when |d| >= SERIES_MAX).
     """
     r00 = 1.0
     r01 = 0.0
@@ -293,7 +309,7 @@ def _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, p):
                 p2 += v * r22
         else:
             d = e[pmap[t]]
-            if abs(d) < 2e-3:  # series: truncation below d^8/8! (relative), i.e. rounding
+            if abs(d) < SERIES_MAX:  # series: truncation below d^8/8! < 1e-18, i.e. rounding
                 d2 = d * d
                 cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
                 sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))))
@@ -424,45 +440,372 @@ def _linear_margin(x, qM, qo, qptr, rG, rlo, rhi):
     return m
 
 
+# ----------------------------------------------------------------------------- lane kernels
+# The sampling loops work on LANES samples at a time, each quantity stored as a row of a
+# (rows, LANES) scratch array allocated once per 4096-sample block: the chain is then a
+# sequence of short independent loops over the lanes (no loop-carried dependency, so the
+# CPU overlaps the samples and LLVM vectorises the arithmetic), the domain test is one
+# branch-free loop per primitive (:func:`kinrel.domains.contains_lanes`, on R_dev itself:
+# no rotation log), and every lane does exactly the operations of the one-sample helpers
+# above, in the same order, so a sample's value does not depend on its lane. A partial
+# group of lanes is computed in full and only its valid lanes are counted.
+LANES = 64
+
+
+@nb.njit(cache=True)
+def _lane_normals(key, i0, S, B, U, Z, zx, zr):
+    """Z[j, l] = normal j of sample i0 + l on its counter stream (the std_normal sequence).
+
+    Per normal: the 64-bit draws of all lanes (integer hashing, vectorised), their
+    abscissae, then the ziggurat's fast path over all lanes; the few lanes whose draw is
+    rejected (about 1.2 % per normal) then take the slow path on their own stream, which is
+    exactly what std_normal does sample by sample. S, B (uint64) and U are (L,) scratch.
+    """
+    L = S.shape[0]
+    k = Z.shape[0]
+    for l in range(L):
+        S[l] = stream_state(key, i0 + l)
+    for j in range(k):
+        for l in range(L):
+            st = S[l] + GOLDEN
+            S[l] = st
+            B[l] = mix64(st)
+        for l in range(L):
+            U[l] = 2.0 * (np.int64(B[l] >> _S11) * _TWO53) - 1.0  # < 2^53: exact as int64
+        bad = 0
+        for l in range(L):
+            ii = np.int64(B[l] & _MASK7)
+            u = U[l]
+            Z[j, l] = u * zx[ii]
+            if not abs(u) < zr[ii]:
+                bad += 1
+        if bad:
+            for l in range(L):
+                ii = np.int64(B[l] & _MASK7)
+                u = U[l]
+                if not abs(u) < zr[ii]:
+                    st, zz = _zig_slow(S[l], u, ii)
+                    S[l] = st
+                    Z[j, l] = zz
+
+
+@nb.njit(cache=True)
+def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
+    """E = means + quantile(L Z) over the lanes (same operations as _params_from_z)."""
+    k, L = Z.shape
+    for r in range(k):
+        dg = ldiag[r]
+        for l in range(L):
+            E[r, l] = dg * Z[r, l]
+    for t in range(orow.shape[0]):
+        r = orow[t]
+        c = ocol[t]
+        v = oval[t]
+        for l in range(L):
+            E[r, l] += v * Z[c, l]
+    for t in range(nonnormal.shape[0]):
+        r = nonnormal[t]
+        cd = codes[r]
+        row = lpar[r]
+        for l in range(L):
+            E[r, l] = law_quantile(cd, row, E[r, l])
+    for r in range(k):
+        m = means[r]
+        for l in range(L):
+            E[r, l] += m
+
+
+@nb.njit(cache=True)
+def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn):
+    """P (12, L) = T_nom^-1 T of each lane's perturbed arm (R_dev row-major, dp); as _pose."""
+    L = E.shape[1]
+    for l in range(L):
+        P[0, l] = 1.0
+        P[1, l] = 0.0
+        P[2, l] = 0.0
+        P[3, l] = 0.0
+        P[4, l] = 1.0
+        P[5, l] = 0.0
+        P[6, l] = 0.0
+        P[7, l] = 0.0
+        P[8, l] = 1.0
+        P[9, l] = 0.0
+        P[10, l] = 0.0
+        P[11, l] = 0.0
+    for t in range(kinds.shape[0]):
+        kd = kinds[t]
+        if kd == 6:
+            ci = cidx[t]
+            c00 = consts[ci, 0, 0]
+            c01 = consts[ci, 0, 1]
+            c02 = consts[ci, 0, 2]
+            c10 = consts[ci, 1, 0]
+            c11 = consts[ci, 1, 1]
+            c12 = consts[ci, 1, 2]
+            c20 = consts[ci, 2, 0]
+            c21 = consts[ci, 2, 1]
+            c22 = consts[ci, 2, 2]
+            t0 = consts[ci, 0, 3]
+            t1 = consts[ci, 1, 3]
+            t2 = consts[ci, 2, 3]
+            for l in range(L):
+                r00 = P[0, l]
+                r01 = P[1, l]
+                r02 = P[2, l]
+                r10 = P[3, l]
+                r11 = P[4, l]
+                r12 = P[5, l]
+                r20 = P[6, l]
+                r21 = P[7, l]
+                r22 = P[8, l]
+                P[9, l] += r00 * t0 + r01 * t1 + r02 * t2
+                P[10, l] += r10 * t0 + r11 * t1 + r12 * t2
+                P[11, l] += r20 * t0 + r21 * t1 + r22 * t2
+                P[0, l] = r00 * c00 + r01 * c10 + r02 * c20
+                P[1, l] = r00 * c01 + r01 * c11 + r02 * c21
+                P[2, l] = r00 * c02 + r01 * c12 + r02 * c22
+                P[3, l] = r10 * c00 + r11 * c10 + r12 * c20
+                P[4, l] = r10 * c01 + r11 * c11 + r12 * c21
+                P[5, l] = r10 * c02 + r11 * c12 + r12 * c22
+                P[6, l] = r20 * c00 + r21 * c10 + r22 * c20
+                P[7, l] = r20 * c01 + r21 * c11 + r22 * c21
+                P[8, l] = r20 * c02 + r21 * c12 + r22 * c22
+        elif kd < 3:
+            pm = pmap[t]
+            v0 = vals[t]
+            for l in range(L):
+                v = v0 + E[pm, l]
+                P[9, l] += v * P[kd, l]
+                P[10, l] += v * P[3 + kd, l]
+                P[11, l] += v * P[6 + kd, l]
+        else:
+            pm = pmap[t]
+            ct = c0[t]
+            st = s0[t]
+            # columns (i, j) rotated: (1, 2) about x, (2, 0) about y, (0, 1) about z
+            if kd == 3:
+                ci, cj = 1, 2
+            elif kd == 4:
+                ci, cj = 2, 0
+            else:
+                ci, cj = 0, 1
+            big = 0
+            for l in range(L):
+                if not abs(E[pm, l]) < SERIES_MAX:
+                    big += 1
+            if big == 0:  # the usual case: series and rotation in one pass
+                for l in range(L):
+                    d = E[pm, l]
+                    d2 = d * d
+                    cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
+                    sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))))
+                    c = ct * cd - st * sd
+                    s = st * cd + ct * sd
+                    pa = P[ci, l]
+                    pb = P[cj, l]
+                    P[ci, l] = pa * c + pb * s
+                    P[cj, l] = pb * c - pa * s
+                    pa = P[3 + ci, l]
+                    pb = P[3 + cj, l]
+                    P[3 + ci, l] = pa * c + pb * s
+                    P[3 + cj, l] = pb * c - pa * s
+                    pa = P[6 + ci, l]
+                    pb = P[6 + cj, l]
+                    P[6 + ci, l] = pa * c + pb * s
+                    P[6 + cj, l] = pb * c - pa * s
+                continue
+            for l in range(L):
+                d = E[pm, l]
+                if abs(d) < SERIES_MAX:
+                    d2 = d * d
+                    cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
+                    sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))))
+                else:
+                    cd = math.cos(d)
+                    sd = math.sin(d)
+                C[l] = ct * cd - st * sd
+                Sn[l] = st * cd + ct * sd
+            for row in range(0, 9, 3):
+                a = row + ci
+                b = row + cj
+                for l in range(L):
+                    c = C[l]
+                    s = Sn[l]
+                    pa = P[a, l]
+                    pb = P[b, l]
+                    P[a, l] = pa * c + pb * s
+                    P[b, l] = pb * c - pa * s
+
+
+@nb.njit(cache=True, inline="always")
+def _log_R(r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """log(R) as a rotation vector (the same arithmetic as _deviation)."""
+    v0 = 0.5 * (r21 - r12)
+    v1 = 0.5 * (r02 - r20)
+    v2 = 0.5 * (r10 - r01)
+    s = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    c = 0.5 * (r00 + r11 + r22 - 1.0)
+    if c > -0.9:
+        if s < 1e-4 and c > 0.0:
+            s2 = s * s
+            f = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0))  # asin(s)/s
+        else:
+            f = math.atan2(s, c) / s if s > 0.0 else 1.0
+        return f * v0, f * v1, f * v2
+    th = math.atan2(s, c)
+    om = 1.0 - c
+    b00 = r00 - c
+    b11 = r11 - c
+    b22 = r22 - c
+    if b00 >= b11 and b00 >= b22:
+        a0 = math.sqrt(max(b00 / om, 0.0))
+        a1 = 0.5 * (r01 + r10) / (om * a0)
+        a2 = 0.5 * (r02 + r20) / (om * a0)
+    elif b11 >= b22:
+        a1 = math.sqrt(max(b11 / om, 0.0))
+        a0 = 0.5 * (r01 + r10) / (om * a1)
+        a2 = 0.5 * (r12 + r21) / (om * a1)
+    else:
+        a2 = math.sqrt(max(b22 / om, 0.0))
+        a0 = 0.5 * (r02 + r20) / (om * a2)
+        a1 = 0.5 * (r12 + r21) / (om * a2)
+    n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    sg = 1.0 if a0 * v0 + a1 * v1 + a2 * v2 >= 0.0 else -1.0
+    return sg * th * a0 / n, sg * th * a1 / n, sg * th * a2 / n
+
+
+@nb.njit(cache=True, inline="always")
+def _lane_x(P, l):
+    """The deviation vector (dp, log R_dev) of lane l."""
+    w0, w1, w2 = _log_R(P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l], P[6, l], P[7, l], P[8, l])
+    return P[9, l], P[10, l], P[11, l], w0, w1, w2
+
+
+@nb.njit(cache=True)
+def _lane_margins(dcodes, dparams, P, M):
+    """M[l] = the exact margin (kinrel.domains.margin_encoded) of lane l's deviation vector."""
+    for l in range(P.shape[1]):
+        x0, x1, x2, x3, x4, x5 = _lane_x(P, l)
+        M[l] = _nb_margin(dcodes, dparams, x0, x1, x2, x3, x4, x5)
+
+
+@nb.njit(cache=True)
+def _lane_linear_margins(J, E, XL, x, M, qM, qo, qptr, rG, rlo, rhi):
+    """M[l] = the first-order margin (_linear_margin) of lane l's J e (x: (6,) scratch)."""
+    k, L = E.shape
+    for r in range(6):
+        for l in range(L):
+            XL[r, l] = 0.0
+        for j in range(k):
+            v = J[r, j]
+            for l in range(L):
+                XL[r, l] += v * E[j, l]
+    for l in range(L):
+        for r in range(6):
+            x[r] = XL[r, l]
+        M[l] = _linear_margin(x, qM, qo, qptr, rG, rlo, rhi)
+
+
+@nb.njit(cache=True)
+def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
+    """G[l] = first-order pose J e of lane l inside the first-order domain (see linear_domain)."""
+    k, L = E.shape
+    for r in range(6):
+        for l in range(L):
+            XL[r, l] = 0.0
+        for j in range(k):
+            v = J[r, j]
+            for l in range(L):
+                XL[r, l] += v * E[j, l]
+    for l in range(L):
+        G[l] = True
+    for b in range(qptr.shape[0] - 1):
+        for l in range(L):
+            XL[6, l] = 0.0
+        for r in range(qptr[b], qptr[b + 1]):
+            o = qo[r]
+            m0, m1, m2, m3, m4, m5 = qM[r, 0], qM[r, 1], qM[r, 2], qM[r, 3], qM[r, 4], qM[r, 5]
+            for l in range(L):
+                y = m0 * XL[0, l] + m1 * XL[1, l] + m2 * XL[2, l] + m3 * XL[3, l] + m4 * XL[4, l] + m5 * XL[5, l] - o
+                XL[6, l] += y * y
+        for l in range(L):
+            G[l] = G[l] & (XL[6, l] <= 1.0)
+    for r in range(rG.shape[0]):
+        lo = rlo[r]
+        hi = rhi[r]
+        m0, m1, m2, m3, m4, m5 = rG[r, 0], rG[r, 1], rG[r, 2], rG[r, 3], rG[r, 4], rG[r, 5]
+        for l in range(L):
+            g = m0 * XL[0, l] + m1 * XL[1, l] + m2 * XL[2, l] + m3 * XL[3, l] + m4 * XL[4, l] + m5 * XL[5, l]
+            G[l] = G[l] & (g >= lo) & (g <= hi)
+
+
 @nb.njit(cache=True, parallel=True)
 def _mc_counts(key, start, n, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
                means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, out):
-    """Counts per 4096-block of samples start..start+n-1: (inside, lin inside, both, n)."""
+    """Counts per 4096-block of samples start..start+n-1: (inside, lin inside, both, n,
+    inside position part, inside orientation part, each part and lin inside)."""
     k = means.shape[0]
+    L = LANES
     nblk = (n + 4095) // 4096
     for b in nb.prange(nblk):
-        z = np.empty(k)
-        e = np.empty(k)
-        R = np.empty((3, 3))
-        p = np.empty(3)
-        x = np.empty(6)
-        xl = np.empty(6)
+        S = np.empty(L, dtype=np.uint64)
+        B = np.empty(L, dtype=np.uint64)
+        U = np.empty(L)
+        Z = np.empty((k, L))
+        E = np.empty((k, L))
+        P = np.empty((12, L))
+        C = np.empty(L)
+        Sn = np.empty(L)
+        F = np.empty((3, L), dtype=np.bool_)
+        XL = np.empty((7, L))
+        G = np.empty(L, dtype=np.bool_)
         i0 = b * 4096
         i1 = min(n, i0 + 4096)
         ny = 0
         nc = 0
         nyc = 0
-        for i in range(i0, i1):
-            st = stream_state(key, start + i)
-            for j in range(k):
-                st, zz = std_normal(st, zx, zr)
-                z[j] = zz
-            _params_from_z(z, e, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, p)
-            _deviation(R, p, x)
-            yin = margin_encoded(dcodes, dparams, x) >= 0.0
-            if yin:
-                ny += 1
+        npos = 0
+        nori = 0
+        npc = 0
+        noc = 0
+        for g0 in range(i0, i1, L):
+            nl = min(L, i1 - g0)
+            _lane_normals(key, start + g0, S, B, U, Z, zx, zr)
+            _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            contains_lanes(dcodes, dparams, P, F)
+            for l in range(nl):
+                npos += F[0, l]
+                nori += F[1, l]
+                ny += F[2, l]
             if do_lin:
-                _linear(J, e, xl)
-                if _linear_margin(xl, qM, qo, qptr, rG, rlo, rhi) >= 0.0:
-                    nc += 1
-                    if yin:
-                        nyc += 1
+                _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi)
+                for l in range(nl):
+                    nc += G[l]
+                    nyc += G[l] & F[2, l]
+                    npc += G[l] & F[0, l]
+                    noc += G[l] & F[1, l]
         out[b, 0] = ny
         out[b, 1] = nc
         out[b, 2] = nyc
         out[b, 3] = i1 - i0
+        out[b, 4] = npos
+        out[b, 5] = nori
+        out[b, 6] = npc
+        out[b, 7] = noc
+
+
+@nb.njit(cache=True)
+def _lane_points(Z, i0, n, uniform, Zl):
+    """Lanes from given points (normals, or uniforms through the inverse CDF); 0 past n."""
+    k, L = Zl.shape
+    for j in range(k):
+        for l in range(L):
+            i = i0 + l
+            if i < n:
+                Zl[j, l] = ndtri(Z[i, j]) if uniform else Z[i, j]
+            else:
+                Zl[j, l] = 0.0
 
 
 @nb.njit(cache=True, parallel=True)
@@ -471,23 +814,62 @@ def _eval_points(Z, uniform, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
     """Margins of the exact (and linear) pose at given points: independent standard
     normals Z (n, k), or uniforms when ``uniform`` (mapped by the inverse normal CDF)."""
     n, k = Z.shape
+    L = LANES
     nblk = (n + 1023) // 1024
     for b in nb.prange(nblk):
-        z = np.empty(k)
-        e = np.empty(k)
-        R = np.empty((3, 3))
-        p = np.empty(3)
+        Zl = np.empty((k, L))
+        E = np.empty((k, L))
+        P = np.empty((12, L))
+        C = np.empty(L)
+        Sn = np.empty(L)
+        M = np.empty(L)
+        XL = np.empty((6, L))
         x = np.empty(6)
-        for i in range(b * 1024, min(n, b * 1024 + 1024)):
-            for j in range(k):
-                z[j] = ndtri(Z[i, j]) if uniform else Z[i, j]
-            _params_from_z(z, e, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, p)
-            _deviation(R, p, x)
-            out_m[i] = margin_encoded(dcodes, dparams, x)
+        i1 = min(n, b * 1024 + 1024)
+        for g0 in range(b * 1024, i1, L):
+            _lane_points(Z, g0, n, uniform, Zl)
+            _lane_params(Zl, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            _lane_margins(dcodes, dparams, P, M)
+            nl = min(L, i1 - g0)
+            for l in range(nl):
+                out_m[g0 + l] = M[l]
             if do_lin:
-                _linear(J, e, x)
-                out_ml[i] = _linear_margin(x, qM, qo, qptr, rG, rlo, rhi)
+                _lane_linear_margins(J, E, XL, x, M, qM, qo, qptr, rG, rlo, rhi)
+                for l in range(nl):
+                    out_ml[g0 + l] = M[l]
+
+
+@nb.njit(cache=True, parallel=True)
+def _inside_points(Z, uniform, kinds, vals, c0, s0, pmap, cidx, consts,
+                   means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, out):
+    """Per-1024-block counts (inside, inside position part, inside orientation part) at points Z."""
+    n, k = Z.shape
+    L = LANES
+    nblk = (n + 1023) // 1024
+    for b in nb.prange(nblk):
+        Zl = np.empty((k, L))
+        E = np.empty((k, L))
+        P = np.empty((12, L))
+        C = np.empty(L)
+        Sn = np.empty(L)
+        F = np.empty((3, L), dtype=np.bool_)
+        i1 = min(n, b * 1024 + 1024)
+        ny = 0
+        npos = 0
+        nori = 0
+        for g0 in range(b * 1024, i1, L):
+            _lane_points(Z, g0, n, uniform, Zl)
+            _lane_params(Zl, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            contains_lanes(dcodes, dparams, P, F)
+            for l in range(min(L, i1 - g0)):
+                npos += F[0, l]
+                nori += F[1, l]
+                ny += F[2, l]
+        out[b, 0] = ny
+        out[b, 1] = npos
+        out[b, 2] = nori
 
 
 @nb.njit(cache=True, parallel=True)
@@ -496,34 +878,50 @@ def _dev_samples(key, start, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
     """Deviation vectors X (n, 6), parameters E (n, k) and membership of samples start.."""
     n = X.shape[0]
     k = means.shape[0]
+    L = LANES
     nblk = (n + 4095) // 4096
     for b in nb.prange(nblk):
-        z = np.empty(k)
-        e = np.empty(k)
-        R = np.empty((3, 3))
-        p = np.empty(3)
-        x = np.empty(6)
-        for i in range(b * 4096, min(n, b * 4096 + 4096)):
-            st = stream_state(key, start + i)
-            for j in range(k):
-                st, zz = std_normal(st, zx, zr)
-                z[j] = zz
-            _params_from_z(z, e, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, p)
-            _deviation(R, p, x)
-            inside[i] = margin_encoded(dcodes, dparams, x) >= 0.0
-            for r in range(6):
-                X[i, r] = x[r]
-            for j in range(k):
-                E[i, j] = e[j]
+        S = np.empty(L, dtype=np.uint64)
+        B = np.empty(L, dtype=np.uint64)
+        U = np.empty(L)
+        Z = np.empty((k, L))
+        El = np.empty((k, L))
+        P = np.empty((12, L))
+        C = np.empty(L)
+        Sn = np.empty(L)
+        F = np.empty((3, L), dtype=np.bool_)
+        i1 = min(n, b * 4096 + 4096)
+        for g0 in range(b * 4096, i1, L):
+            _lane_normals(key, start + g0, S, B, U, Z, zx, zr)
+            _lane_params(Z, El, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, El, P, C, Sn)
+            contains_lanes(dcodes, dparams, P, F)
+            for l in range(min(L, i1 - g0)):
+                i = g0 + l
+                x0, x1, x2, x3, x4, x5 = _lane_x(P, l)
+                X[i, 0] = x0
+                X[i, 1] = x1
+                X[i, 2] = x2
+                X[i, 3] = x3
+                X[i, 4] = x4
+                X[i, 5] = x5
+                inside[i] = F[2, l]
+                for j in range(k):
+                    E[i, j] = El[j, l]
 
 
 # ----------------------------------------------------------------------------- Python API
+COUNT_COLUMNS = ("inside", "linear_inside", "both", "samples", "position_inside", "orientation_inside",
+                 "position_and_linear", "orientation_and_linear")
+
+
 def count_inside(cp: Compiled, key, start: int, n: int, *, linear: bool = False) -> np.ndarray:
-    """Per-block integer counts (nblocks, 4): exact inside, linear inside, both, samples."""
+    """Per-block integer counts (nblocks, 8), columns :data:`COUNT_COLUMNS`: exact inside,
+    linear inside, both, samples, inside the position primitives, inside the orientation
+    primitives (see :func:`parts`), and each of those two with linear inside."""
     if start % BLOCK:
         raise ValueError("start must be a multiple of the block size")
-    out = np.zeros(((n + BLOCK - 1) // BLOCK, 4), dtype=np.int64)
+    out = np.zeros(((n + BLOCK - 1) // BLOCK, 8), dtype=np.int64)
     if n > 0:
         _mc_counts(np.uint64(key), np.int64(start), np.int64(n), bool(linear), ZIG_X, ZIG_R, *cp.args(), out)
     return out
@@ -539,6 +937,33 @@ def margins(cp: Compiled, Z: np.ndarray, *, uniform: bool = False, linear: bool 
     if Z.shape[0]:
         _eval_points(Z, bool(uniform), bool(linear), *cp.args(), m, ml if linear else np.empty(1))
     return (m, ml) if linear else m
+
+
+def inside_points(cp: Compiled, Z: np.ndarray, *, uniform: bool = False) -> np.ndarray:
+    """Counts (inside, inside position part, inside orientation part) at points Z (n, k)."""
+    Z = np.ascontiguousarray(Z, dtype=np.float64)
+    if Z.ndim != 2 or Z.shape[1] != cp.k:
+        raise KinrelError(f"points: expected shape (n, {cp.k}), got {Z.shape}")
+    out = np.zeros(((Z.shape[0] + 1023) // 1024, 3), dtype=np.int64)
+    if Z.shape[0]:
+        a = cp.args()
+        _inside_points(Z, bool(uniform), *a[:17], out)
+    return out.sum(axis=0)
+
+
+def parts(cp: Compiled) -> tuple[bool, bool]:
+    """Whether the position / orientation reliabilities are defined for this domain.
+
+    The domain's primitives split into position ones (sphere, ellipsoid, cylinder, box)
+    and orientation ones (angle box, cone, geodesic ball); a coupled primitive ties both,
+    so neither part is reported then (as :func:`kinrel.analytic.probability`, which gives
+    NaN). A part without primitives has reliability 1.
+    """
+    from ..domains import COUPLED
+
+    types = cp.dcodes[1::2][: int(cp.dcodes[0])]
+    ok = not np.any(types == COUPLED)
+    return ok, ok
 
 
 def sample_deviations(problem, n: int, seed=None, *, errors=None, return_parameters: bool = False):

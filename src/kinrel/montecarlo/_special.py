@@ -200,8 +200,15 @@ ZIG_TAIL = 3.442619855899
 
 
 @nb.njit(cache=True)
-def _zig_slow(state, u, i, zx, zr):
-    """The ziggurat's rare branches (wedges, tail), then the full loop."""
+def _zig_slow(state, u, i):
+    """The ziggurat's rare branches (wedges, tail), then the full loop.
+
+    The tables are the module's (frozen into the compiled code): passing arrays to a
+    function that is not inlined makes Numba reference-count them on every call site
+    execution of the hot loop, which cost ~20 ns per normal.
+    """
+    zx = ZIG_X
+    zr = ZIG_R
     while True:
         if abs(u) < zr[i]:
             return state, u * zx[i]
@@ -231,14 +238,15 @@ def std_normal(state, zx, zr):
     """(new state, one standard normal) by the ZIGNOR ziggurat on the counter stream.
 
     One 64-bit draw: the top 53 bits give the abscissa, the low 7 bits the layer; the
-    fast path (about 98.8 %) is inlined, wedges and tail are in :func:`_zig_slow`.
+    fast path (about 98.8 %) is inlined, wedges and tail are in :func:`_zig_slow` (which
+    uses the module tables; ``zx``/``zr`` must be ``ZIG_X``/``ZIG_R``).
     """
     state, bits = next_u64(state)
     u = 2.0 * ((bits >> _S11) * _TWO53) - 1.0
     i = np.int64(bits & _MASK7)
     if abs(u) < zr[i]:
         return state, u * zx[i]
-    return _zig_slow(state, u, i, zx, zr)
+    return _zig_slow(state, u, i)
 
 
 @nb.njit(cache=True, parallel=True)

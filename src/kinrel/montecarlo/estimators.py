@@ -3,7 +3,10 @@
 All share the options of :mod:`.stopping` and return a
 :class:`~kinrel.reliability.ReliabilityResult` with ``model="exact kinematics"``,
 ``exact=True``, the interval, N, the elapsed time of the estimate and its convergence
-history; ``details`` carries the first-order value beside it (``first_order``,
+history; ``position_reliability`` / ``orientation_reliability`` from the same samples
+(the domain's position and orientation primitives counted apart, intervals in
+``details["position_ci"]`` / ``details["orientation_ci"]``; None for a coupled domain;
+for ``cv`` each part uses the same first-order control, with its own optimal ``b``); ``details`` carries the first-order value beside it (``first_order``,
 ``first_order_bias``) and, unless ``baselines=False``, the paper's baselines (worst-case
 stack-up, joint-clearance model).
 """
@@ -130,6 +133,19 @@ def _result(problem, method, seq, r, lo, hi, n, *, notes=(), details=None, fp=No
     )
 
 
+def _parts(cp, n_pos, n_ori, n, ci_fn=None, confidence=0.95):
+    """(position, orientation, details) reliabilities of the domain's parts from counts in
+    the same samples; (None, None, {}) when a coupled primitive ties them."""
+    ok_p, ok_o = K.parts(cp)
+    if not (ok_p and ok_o) or n <= 0:
+        return None, None, {}
+    det = {}
+    if ci_fn is not None:
+        det = {"position_ci": tuple(map(float, ci_fn(int(n_pos), int(n), confidence))),
+               "orientation_ci": tuple(map(float, ci_fn(int(n_ori), int(n), confidence)))}
+    return n_pos / n, n_ori / n, det
+
+
 # ----------------------------------------------------------------------------- mc
 _INTERVALS = {"wilson": wilson, "clopper-pearson": clopper_pearson}
 
@@ -150,6 +166,7 @@ def mc(problem, **options) -> ReliabilityResult:
     blocks = []  # per-block counts (integers: exact, order-independent)
     n = 0
     inside = 0
+    n_pos = n_ori = 0
     target_n = o.samples
     step = min(_MIN_BATCH, target_n) if target_n else _MIN_BATCH
     while True:
@@ -159,6 +176,8 @@ def mc(problem, **options) -> ReliabilityResult:
         c = K.count_inside(cp, key, n, add)
         blocks.append(c[:, 0])
         inside += int(c[:, 0].sum())
+        n_pos += int(c[:, 4].sum())
+        n_ori += int(c[:, 5].sum())
         n += add
         r = inside / n
         lo, hi = ci_fn(inside, n, o.confidence)
@@ -181,8 +200,10 @@ def mc(problem, **options) -> ReliabilityResult:
     r_half = allb[:half].sum() / (half * BLOCK) if half else None
     seq.finish(n, r, lo, hi, r_half)
     details = {"interval": o.extra["interval"], "seed_entropy": entropy, "stability": None if r_half is None else abs(r - r_half) / max(r, 1e-300)}
+    rp, ro, dparts = _parts(cp, n_pos, n_ori, n, ci_fn, o.confidence)
+    details.update(dparts)
     return _result(problem, "mc", seq, r, lo, hi, n, fp=(n - inside) / n, details=details, seed=o.seed, opts=o,
-                   notes=(f"plain Monte Carlo, {o.extra['interval']} interval",))
+                   notes=(f"plain Monte Carlo, {o.extra['interval']} interval",), position=rp, orientation=ro)
 
 
 # ----------------------------------------------------------------------------- qmc / lhs
@@ -200,6 +221,8 @@ def _replicated(problem, method, o, make_gen, *, first_n: int, grow: str):
     ss = np.random.SeedSequence(None if o.seed is None else int(o.seed))
     gens = [make_gen(child) for child in ss.spawn(R)]
     counts = [0] * R
+    pos = [0] * R
+    ori = [0] * R
     sizes = [0] * R
     per_rep_first = first_n
     if o.samples is not None:
@@ -213,7 +236,10 @@ def _replicated(problem, method, o, make_gen, *, first_n: int, grow: str):
             m = min(_POINT_CHUNK, npts - done)
             U = g(m)
             U = np.clip(U, 1e-300, 1.0 - 2.0**-53)
-            counts[rep_idx] += int(np.count_nonzero(K.margins(cp, U, uniform=True) >= 0.0))
+            c = K.inside_points(cp, U, uniform=True)
+            counts[rep_idx] += int(c[0])
+            pos[rep_idx] += int(c[1])
+            ori[rep_idx] += int(c[2])
             sizes[rep_idx] += m
             done += m
 
@@ -250,13 +276,23 @@ def _replicated(problem, method, o, make_gen, *, first_n: int, grow: str):
             for child in ss.spawn(more):
                 gens.append(make_gen(child))
                 counts.append(0)
+                pos.append(0)
+                ori.append(0)
                 sizes.append(0)
             for i in range(base, len(gens)):
                 run(i, sizes[0])
         r, lo, hi, n, vals = estimate()
         seq.record(n, r, lo, hi)
     seq.finish(n, r, lo, hi, prev_r)
-    return cp, seq, r, lo, hi, n, vals
+    rp, ro, dparts = _parts(cp, sum(pos), sum(ori), n)
+    if rp is not None:
+        for name, cnt in (("position_ci", pos), ("orientation_ci", ori)):
+            pv = np.array([c / s for c, s in zip(cnt, sizes)])
+            _, plo, phi = t_interval(pv, o.confidence)
+            if plo == phi:
+                plo, phi = wilson(sum(cnt), n, o.confidence)
+            dparts[name] = (float(max(plo, 0.0)), float(min(phi, 1.0)))
+    return cp, seq, r, lo, hi, n, vals, (rp, ro, dparts)
 
 
 @register_estimator("qmc")
@@ -285,9 +321,10 @@ def qmc(problem, **options) -> ReliabilityResult:
             per = 1 << int(math.floor(math.log2(per)))  # keep Sobol' balance
         o.samples = per * int(o.extra["replicates"])
         pts = per
-    cp, seq, r, lo, hi, n, vals = _replicated(problem, "qmc", o, make_gen, first_n=pts, grow="double")
+    cp, seq, r, lo, hi, n, vals, (rp, ro, dparts) = _replicated(problem, "qmc", o, make_gen, first_n=pts, grow="double")
     details = {"replicates": len(vals), "points_per_replicate": n // len(vals), "replicate_std": float(np.std(vals, ddof=1))}
-    return _result(problem, "qmc", seq, r, lo, hi, n, details=details, seed=o.seed, opts=o,
+    details.update(dparts)
+    return _result(problem, "qmc", seq, r, lo, hi, n, details=details, seed=o.seed, opts=o, position=rp, orientation=ro,
                    notes=("randomised scrambled Sobol' (QMC); interval from independent scramblings (Student t)",))
 
 
@@ -319,9 +356,10 @@ def lhs(problem, **options) -> ReliabilityResult:
 
         return g
 
-    cp, seq, r, lo, hi, n, vals = _replicated(problem, "lhs", o, make_gen, first_n=pts, grow="replicates")
+    cp, seq, r, lo, hi, n, vals, (rp, ro, dparts) = _replicated(problem, "lhs", o, make_gen, first_n=pts, grow="replicates")
     details = {"replicates": len(vals), "points_per_replicate": pts, "replicate_std": float(np.std(vals, ddof=1))}
-    return _result(problem, "lhs", seq, r, lo, hi, n, details=details, seed=o.seed, opts=o,
+    details.update(dparts)
+    return _result(problem, "lhs", seq, r, lo, hi, n, details=details, seed=o.seed, opts=o, position=rp, orientation=ro,
                    notes=("Latin hypercube sampling; interval from independent replicates (Student t)",))
 
 
@@ -369,7 +407,7 @@ def cv(problem, **options) -> ReliabilityResult:
     z = o.z
     blocks = []
     n = 0
-    tot = np.zeros(4, dtype=np.int64)
+    tot = np.zeros(8, dtype=np.int64)
     step = min(4 * BLOCK, o.samples) if o.samples else 4 * BLOCK
     warned = False
     while True:
@@ -432,7 +470,17 @@ def cv(problem, **options) -> ReliabilityResult:
         "plain_mc_half_width": plain_hw,
         "seed_entropy": entropy,
     }
-    return _result(problem, "cv", seq, est, lo, hi, n, details=details, seed=o.seed, opts=o,
+    # the parts from the same samples, each with the same control C (unbiased for any b)
+    rp = ro = None
+    if all(K.parts(cp)):
+        parts_out = []
+        for name, cy, cyc in (("position", 4, 6), ("orientation", 5, 7)):
+            e_p, hw_p, b_p, _, _ = _cv_stats(int(tot[cy]), int(tot[1]), int(tot[cyc]), n, r_lin, z)
+            hw_p += abs(b_p) * r_err
+            details[f"{name}_ci"] = (float(max(e_p - hw_p, 0.0)), float(min(e_p + hw_p, 1.0)))
+            parts_out.append(float(min(max(e_p, 0.0), 1.0)))
+        rp, ro = parts_out
+    return _result(problem, "cv", seq, est, lo, hi, n, details=details, seed=o.seed, opts=o, position=rp, orientation=ro,
                    notes=("control variate: exact kinematics with the first-order model in the same sample; "
                           "interval includes the analytic error bound",))
 
