@@ -80,82 +80,37 @@ def check_common(args) -> None:
         raise KinrelError(f"--r-min: expected a number in [0, 1], got {args.r_min:g}")
 
 
-def section(study, name: str) -> dict:
-    from ..study import to_si
-
-    raw = study.raw.get(name, {})
-    if not isinstance(raw, dict):
-        raise KinrelError(f"{name}: expected a table")
-    return to_si(raw, name)
-
-
-_MAP_KEYS = {"type", "joints", "range", "plane_range", "size", "reference", "origin", "axis_u", "axis_v", "wpr", "method",
-             "ci_half_width", "seed", "r_min", "chunk_size"}
-
-
-def _pairs(v, where):
-    a = np.asarray(v, dtype=float)
-    if a.shape == (4,):
-        a = a.reshape(2, 2)
-    if a.shape != (2, 2):
-        raise KinrelError(f"{where}: expected [[lo, hi], [lo, hi]], got {v!r}")
-    return a
-
-
 def run(args) -> int:
     from ..distributed import RunInterrupted
-    from ..maps import joint_map, plane_map
-    from ..rotations import wpr_to_matrix
+    from ..maps import map_settings, study_map
     from ..study import load_study
 
     check_common(args)
+    if args.size is not None and min(args.size) <= 0:
+        raise KinrelError(f"--size: expected grid sizes >= 1, got {args.size[0]} x {args.size[1]}")
     study = load_study(args.study)
-    cfg = section(study, "map")
-    unknown = set(cfg) - _MAP_KEYS
-    if unknown:
-        raise KinrelError(f"map: unknown field(s) {', '.join(sorted(unknown))}; expected {', '.join(sorted(_MAP_KEYS))} "
-                          "(lengths/angles with a unit suffix)")
-    kind = args.grid or cfg.get("type", "joints")
-    if kind not in ("joints", "plane"):
-        raise KinrelError(f"map.type: expected 'joints' or 'plane', got {kind!r}")
-    size = args.size or cfg.get("size", [50, 50])
-    if len(size) != 2:
-        raise KinrelError(f"size: expected two grid sizes, got {size!r}")
-    for k, s in enumerate(size):
-        if isinstance(s, bool) or int(s) != s or s <= 0:
-            raise KinrelError(f"--size: expected grid sizes >= 1, got {size[0]} x {size[1]}")
-    size = [int(s) for s in size]
-    method = args.method or cfg.get("method", "analytic")
-    h = args.ci_half_width if args.ci_half_width is not None else float(cfg.get("ci_half_width", 1e-3))
-    seed = args.seed if args.seed is not None else cfg.get("seed", 0)
-    r_min = args.r_min if args.r_min is not None else cfg.get("r_min")
+    overrides = dict(
+        kind=args.grid,
+        reference=args.target,
+        joints=args.joints,
+        ranges=None if args.range_deg is None else np.radians(np.asarray(args.range_deg).reshape(2, 2)),
+        size=args.size,
+        origin=None if args.origin_mm is None else np.asarray(args.origin_mm, float) * 1e-3,
+        axis_u=args.axis_u,
+        axis_v=args.axis_v,
+        plane_range=None if args.range_mm is None else np.asarray(args.range_mm, float).reshape(2, 2) * 1e-3,
+        wpr=None if args.wpr_deg is None else np.radians(args.wpr_deg),
+        method=args.method,
+        ci_half_width=args.ci_half_width,
+        seed=args.seed,
+        chunk_size=args.chunk_size,
+    )
+    r_min = args.r_min if args.r_min is not None else map_settings(study).get("r_min")
     files, chunks = out_paths(args.out, "map")
-    common = dict(method=method, ci_half_width=h, seed=seed, workers=args.workers, scheduler=args.scheduler,
-                  out=chunks, resume=args.resume, max_chunks=args.max_chunks,
-                  chunk_size=args.chunk_size or cfg.get("chunk_size"),
-                  metadata={"study": study.name, "source": study.source})
     try:
         with progress_bar(enabled=True) as bar:
-            if kind == "joints":
-                ref = args.target or cfg.get("reference")
-                q_ref = study.target(ref).q if ref is not None else study.targets[0].q
-                joints = args.joints or cfg.get("joints", [2, 3])
-                rng = None
-                if args.range_deg is not None:
-                    rng = np.radians(np.asarray(args.range_deg).reshape(2, 2))
-                elif "range" in cfg:
-                    rng = _pairs(cfg["range"], "map.range")
-                m = joint_map(study.errors, study.tolerance, q_ref, tuple(int(j) for j in joints), rng, size,
-                              progress=bar, **common)
-            else:
-                origin = np.asarray(args.origin_mm, float) * 1e-3 if args.origin_mm else np.asarray(cfg.get("origin", [0, 0, 0.3]), float)
-                au = args.axis_u or cfg.get("axis_u", [1, 0, 0])
-                av = args.axis_v or cfg.get("axis_v", [0, 1, 0])
-                rng = (np.asarray(args.range_mm, float).reshape(2, 2) * 1e-3 if args.range_mm
-                       else _pairs(cfg.get("plane_range", [[-0.9, 0.9], [-0.9, 0.9]]), "map.plane_range"))
-                wpr = np.radians(args.wpr_deg) if args.wpr_deg else np.asarray(cfg.get("wpr", [math.pi, 0, 0]), float)
-                m = plane_map(study.errors, study.tolerance, wpr_to_matrix(wpr), origin, (au, av), rng, size,
-                              progress=bar, **common)
+            m = study_map(study, workers=args.workers, scheduler=args.scheduler, out=chunks, resume=args.resume,
+                          max_chunks=args.max_chunks, progress=bar, **overrides)
     except RunInterrupted as exc:
         if args.json:
             dump_json({"status": "incomplete", "message": str(exc), "chunks": exc.n_chunks,

@@ -8,7 +8,8 @@ import numpy as np
 
 from .._validation import KinrelError
 from ._common import dump_json, progress_bar
-from .map import add_scale_out, check_common, out_paths, section
+from ..maps import study_section as section
+from .map import add_scale_out, check_common, out_paths
 
 _KEYS = {"waypoints", "targets", "interpolation", "points", "max_step", "r_min", "method", "ci_half_width", "seed",
          "draws", "per_move", "start_branch", "operation", "chunk_size"}
