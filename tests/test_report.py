@@ -234,3 +234,21 @@ def test_report_renders_in_headless_chromium(planar_report, tmp_path):
     bad = [ln for ln in _console_messages(proc.stderr) if "Uncaught" in ln or "rror" in ln]
     assert bad == []
     shutil.copy(shot, tmp_path / "kept.png")  # for a human look when debugging (tmp_path is kept by pytest)
+
+
+def test_report_draws_the_studys_map(tmp_path):
+    """A study with a [map] section gets the analytic map (paper Figure 9), matching kinrel.maps."""
+    from kinrel.maps import study_map
+    from kinrel.report import run_study
+    from kinrel.study import load_study
+
+    study = load_study(EXAMPLES / "fanuc_lrmate200id7l_map.toml")
+    run = run_study(study, methods=["analytic"], cloud_samples=0, map_size=12)
+    m = run.reliability_map
+    assert m is not None and m.reliability.shape == (12, 12)
+    ref = study_map(study, size=[12, 12], method="analytic")
+    np.testing.assert_array_equal(np.isnan(m.reliability), ~ref.reachable)
+    np.testing.assert_allclose(m.reliability[ref.reachable], ref.reliability[ref.reachable], rtol=0, atol=0)
+    from kinrel.report import render_html
+    html_text = render_html(run)
+    assert 'id="map"' in html_text and "Reliability map" in html_text

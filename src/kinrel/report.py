@@ -149,6 +149,7 @@ class StudyRun:
     warnings: tuple[str, ...] = ()
     lifetime: LifetimeData | None = None
     measured: Mapping[str, np.ndarray] = field(default_factory=dict)
+    reliability_map: Any = None
 
     @property
     def results(self) -> list[ReliabilityResult]:
@@ -391,6 +392,7 @@ def run_study(
     r_min: float | None = None,
     horizon: float | None = None,
     measured: Mapping[str, Any] | None = None,
+    map_size: int = 80,
     progress: Progress | None = None,
 ) -> StudyRun:
     """Run the estimators a report shows on every target of a study.
@@ -420,6 +422,9 @@ def run_study(
         End of the R(t) plot (h); default three times the last check.
     measured : mapping target name -> array (n, 3), optional
         Measured position deviations (m, nominal tool frame) to compare with the model.
+    map_size : int
+        When the study has a ``[map]`` section, its analytic map is drawn on a grid of at
+        most ``map_size`` x ``map_size`` cells (0: no map).
     progress : callable, optional
         Called with ``{"label", "fraction"}`` dicts.
 
@@ -481,7 +486,14 @@ def run_study(
     for k, v in (measured or {}).items():
         study.target(k)
         meas[str(k)] = np.asarray(v, dtype=float)
-    return StudyRun(study, tuple(out), methods, options, time.perf_counter() - t_start, tuple(warn), life, meas)
+    rmap = None
+    if map_size and "map" in study.raw:
+        from .maps import map_settings, study_map
+
+        report("reliability map", 0.0)
+        size = [min(int(n), int(map_size)) for n in map_settings(study).get("size", [map_size, map_size])]
+        rmap = study_map(study, size=size, method="analytic")
+    return StudyRun(study, tuple(out), methods, options, time.perf_counter() - t_start, tuple(warn), life, meas, rmap)
 
 
 # ----------------------------------------------------------------------------- html helpers
@@ -822,6 +834,37 @@ def _measurement_section(run: StudyRun, dpi: int) -> str:
             + "</section>")
 
 
+def _map_section(run: StudyRun, dpi: int, r_min) -> str:
+    m = run.reliability_map
+    if m is None:
+        return ""
+    from .figures import reliability_map
+    from .maps import map_settings
+
+    if r_min is None:
+        r_min = map_settings(run.study).get("r_min")
+    if m.kind == "joints":
+        x, y = np.degrees(m.axes[1]), np.degrees(m.axes[0])
+        xl, yl = f"{m.axis_names[1]} (deg)", f"{m.axis_names[0]} (deg)"
+    else:
+        x, y = m.axes[1] * 1e3, m.axes[0] * 1e3
+        xl, yl = f"{m.axis_names[1]} (mm)", f"{m.axis_names[0]} (mm)"
+    # arrays are (n0, n1) with axis 0 the first coordinate: rows = y
+    fig = reliability_map(x, y, m.reliability, mask=~m.reachable, xlabel=xl, ylabel=yl, r_min=r_min)
+    summ = m.summary(r_min)
+    rows = [["cells (reachable)", f"{summ['cells']} ({summ['reachable']})"], ["method", m.method]]
+    if summ["reachable"]:
+        rows += [["best R", f"{summ['best']['reliability']:.6f}"], ["worst R", f"{summ['worst']['reliability']:.6f}"]]
+    if "region" in summ:
+        rows.append([f"cells with R ≥ {r_min:g}", f"{summ['region']['cells']} "
+                     f"({100 * summ['region']['fraction_of_reachable']:.1f} % of reachable)"])
+    what = "two-joint reliability surface (paper Figure 9)" if m.kind == "joints" else "workspace map (paper Figure 17)"
+    return ('<section id="map"><h2>Reliability map</h2>' + _table(["map", "value"], rows)
+            + _img(fig, f"First-order R over the {what}; grey hatched cells are unreachable (joint limits / no IK "
+                        "solution). `kinrel map` computes it at full size, Monte-Carlo corrected on request.", dpi)
+            + "</section>")
+
+
 def _lifetime_section(run: StudyRun, dpi: int) -> str:
     life = run.lifetime
     if life is None:
@@ -923,6 +966,8 @@ def render_html(run: StudyRun, *, dpi: int = 110, r_min: float | None = None, ti
     now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     nav = [("summary", "Summary"), ("inputs", "Inputs"), ("results", "Results")]
     nav += [(f"target-{k}", t.name) for k, t in enumerate(run.targets)]
+    if run.reliability_map is not None:
+        nav.append(("map", "Map"))
     if run.measured:
         nav.append(("measurement", "Measured"))
     if run.lifetime is not None:
@@ -937,7 +982,8 @@ def render_html(run: StudyRun, *, dpi: int = 110, r_min: float | None = None, ti
         _inputs_section(study),
         _results_section(run, dpi, r_min),
         "".join(_target_section(run, t, k, dpi) for k, t in enumerate(run.targets)),
-        _numbered([_measurement_section(run, dpi), _lifetime_section(run, dpi), _notes_section(run)], 4),
+        _numbered([_map_section(run, dpi, r_min), _measurement_section(run, dpi), _lifetime_section(run, dpi),
+                   _notes_section(run)], 4),
         f"</main><footer>kinrel {esc(__version__)} · Python {esc(platform.python_version())} · "
         "R = P(pose deviation ∈ Ω) · lengths in mm, angles in deg</footer>",
     ]
