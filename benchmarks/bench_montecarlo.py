@@ -147,6 +147,25 @@ def main():
             f" first-order R = {r.details.get('first_order', float('nan')):.5f},"
             f" bias exact - first order = {r.details.get('first_order_bias', float('nan')):+.2e}"
         )
+    # --- 2b. the shipped study (its own sigmas, tool and targets)
+    from pathlib import Path
+
+    from kinrel.reliability import problems
+    from kinrel.study import load_study
+
+    study = load_study(Path(__file__).resolve().parents[1] / "examples" / "fanuc_lrmate200id7l_insertion.toml")
+    print(f"\n2b. the same on {study.name} (NumPy cost per sample from part 1)")
+    for p in problems(study):
+        estimate(p, "auto", seed=11, baselines=False, max_samples=1 << 16)  # compile/warm
+        t = time.perf_counter()
+        r = estimate(p, "auto", seed=12, ci_half_width=5e-4, baselines=False)
+        tka = time.perf_counter() - t
+        R = r.reliability
+        n_np = z * z * R * (1 - R) / 5e-4**2
+        t_np = n_np * ns_n * 1e-9
+        print(f"   {p.name:9s} R = {R:.5f} [{r.ci[0]:.5f}, {r.ci[1]:.5f}] via {r.details['auto']['method_used']}"
+              f" (N = {r.samples:,}): {tka:.3f} s; NumPy MC needs N = {n_np:,.0f} -> {t_np:.1f} s;"
+              f" ratio {t_np / tka:.0f}x; exact - first order = {r.details.get('first_order_bias', float('nan')):+.2e}")
     # --- 3. planar 2R ppm
     m2 = get_robot("planar_2r")
     em2 = ErrorModel.from_spec(
