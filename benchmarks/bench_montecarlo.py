@@ -196,6 +196,16 @@ def main():
     print(f"   CV R = {c.reliability:.5f} [{c.ci[0]:.5f}, {c.ci[1]:.5f}] (N = {c.samples:,}, VRF {c.details['variance_reduction']:.0f});"
           f" exact - first order = {c.details['first_order_bias']:+.2e} (significant: {c.details['first_order_bias_significant']})")
 
+    # --- 5. where the first-order model breaks down: the shipped study with 20x larger errors
+    print("\n5. nonlinearity: shipped study, every sigma x 20, tolerance x 20 (cylinder r = 20 mm, h = 40 mm; +-3 deg)")
+    big = study.errors.scaled(20.0)
+    dom20 = D.Product(D.Cylinder(20e-3, 40e-3, "tool_z"), D.AngleBox(np.radians([3.0, 3.0, 3.0])))
+    for p in problems(study):
+        r = estimate(Problem(big, p.q, dom20, p.name), "mc", seed=1, ci_half_width=1e-3, baselines=False)
+        print(f"   {p.name:9s} MC R = {r.reliability:.5f} [{r.ci[0]:.5f}, {r.ci[1]:.5f}]  first order {r.details['first_order']:.5f}"
+              f"  exact - first order = {r.details['first_order_bias']:+.2e}"
+              f" ({'significant' if r.details['first_order_bias_significant'] else 'not significant'})")
+
 
 if __name__ == "__main__":
     main()
