@@ -28,6 +28,8 @@ domain is the minimum over primitives (products and intersections are flattened)
 """
 from __future__ import annotations
 
+import abc
+
 from dataclasses import dataclass
 from typing import Any, Callable, Literal, Mapping
 
@@ -179,13 +181,14 @@ def _wrap(a):
 
 
 # ----------------------------------------------------------------------------- base
-class Domain:
+class Domain(abc.ABC):
     """Base class of tolerance domains; see the module notes for the common interface."""
 
     kind: str = "pose"  # "position", "orientation" or "pose" (acts on both)
 
-    def margin(self, x) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def margin(self, x) -> np.ndarray:
+        """Signed margin of deviation vectors ``x`` (..., 6): > 0 inside, 0 on the boundary."""
 
     def contains(self, x) -> np.ndarray:
         """Membership of deviation vectors ``x`` (..., 6) -> bool (...); boundary included."""
@@ -195,8 +198,9 @@ class Domain:
         """The primitive domains whose margins are minimised (products are flattened)."""
         return [self]
 
-    def _encode_one(self) -> tuple[int, list[float]]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def _encode_one(self) -> tuple[int, list[float]]:
+        """(primitive type code, parameters) of a primitive domain; composites flatten instead."""
+        raise KinrelError(f"domain: {type(self).__name__} is not a primitive domain and has no encoding of its own")
 
     def encode(self) -> tuple[np.ndarray, np.ndarray]:
         """Flat encoding for :func:`margin_encoded`.
@@ -217,8 +221,9 @@ class Domain:
             params += [float(v) for v in pars]
         return np.array(codes, dtype=np.int64), np.array(params, dtype=np.float64)
 
-    def to_dict(self) -> dict:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def to_dict(self) -> dict:
+        """Plain-data form for study files (SI)."""
 
 
 # ----------------------------------------------------------------------------- position
