@@ -108,3 +108,11 @@ radius_mm = 0.05
     assert np.sqrt(np.trace(d.position_cov) / 3) * ISO9283_RP_FACTOR == pytest.approx(1e-5, rel=1e-12)
     with pytest.raises(KinrelError, match="repeatability_at"):
         parse(text.replace('repeatability_at = "medium"\n', ""))
+
+
+def test_to_si_converts_inside_arrays_of_tables():
+    from kinrel.study import to_si
+    out = to_si({"waypoints": [{"position_mm": [1, 2, 3], "wpr_deg": [0, 90, 0]}], "n": 3}, "trajectory")
+    np.testing.assert_allclose(out["waypoints"][0]["position"], [1e-3, 2e-3, 3e-3])
+    np.testing.assert_allclose(out["waypoints"][0]["wpr"], [0, np.pi / 2, 0])
+    assert out["n"] == 3

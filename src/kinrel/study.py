@@ -88,7 +88,12 @@ def to_si(table: Mapping[str, Any], where: str) -> dict:
     for key, value in table.items():
         base, unit = _split_unit(key)
         if unit is None:
-            out[key] = to_si(value, f"{where}.{key}") if isinstance(value, Mapping) else value
+            if isinstance(value, Mapping):
+                out[key] = to_si(value, f"{where}.{key}")
+            elif isinstance(value, list) and value and all(isinstance(v, Mapping) for v in value):
+                out[key] = [to_si(v, f"{where}.{key}[{i}]") for i, v in enumerate(value)]  # arrays of tables
+            else:
+                out[key] = value
             continue
         if base in out:
             raise KinrelError(f"{where}.{key}: {base!r} is given twice (with two units)")
