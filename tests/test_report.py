@@ -252,3 +252,28 @@ def test_report_draws_the_studys_map(tmp_path):
     from kinrel.report import render_html
     html_text = render_html(run)
     assert 'id="map"' in html_text and "Reliability map" in html_text
+
+
+def test_measured_data_enter_the_report_in_the_tool_frame(tmp_path, capsys):
+    """World-frame measurements become tool-frame deviations; the CLI adds the measured-vs-model section."""
+    from kinrel.cli import main
+    from kinrel.kinematics import fk
+    from kinrel.report import measured_deviations
+    from kinrel.study import load_study
+
+    study = load_study(EXAMPLES / "planar_2r_table9.toml")
+    t = study.targets[0]
+    R = fk(study.model, t.q)[:3, :3]
+    rng = np.random.default_rng(4)
+    D = rng.normal(scale=[3e-4, 1e-4, 0.0], size=(40, 3))  # known tool-frame deviations
+    D -= D.mean(axis=0)
+    P = fk(study.model, t.q)[:3, 3] + D @ R.T
+    f = tmp_path / "m.csv"
+    f.write_text("pose_id,x,y,z\n" + "\n".join(f"table9,{float(x) * 1e3!r},{float(y) * 1e3!r},{float(z) * 1e3!r}" for x, y, z in P))
+    np.testing.assert_allclose(measured_deviations(study, "table9", f), D, atol=1e-12)
+    out = tmp_path / "r.html"
+    code = main(["report", str(EXAMPLES / "planar_2r_table9.toml"), "-o", str(out), "--methods", "analytic",
+                 "--cloud-samples", "0", "--measured", f"table9={f}"])
+    assert code == 0 and 'id="measurement"' in out.read_text()
+    assert main(["report", str(EXAMPLES / "planar_2r_table9.toml"), "--measured", "table9"]) == 2
+    assert "TARGET=FILE" in capsys.readouterr().err

@@ -378,6 +378,27 @@ def _lifetime(study, targets: Sequence[TargetRun], failure_log, accuracy_checks,
     return LifetimeData(log, fit, nhpp, checks, dfit, times, rel, cals, r_min, target, tuple(notes))
 
 
+def measured_deviations(study, target: str, path, *, columns=None) -> np.ndarray:
+    """Measured tool-point deviations (n, 3) of a target in its nominal tool frame (m).
+
+    The file (docs/measurement.md) must be registered to the World frame. The deviations
+    are taken from the measured mean and rotated into the target's nominal tool frame, so
+    that their covariance compares with the first-order model's position covariance.
+    """
+    from .kinematics import fk
+    from .measurement import read_measurements
+
+    t = study.target(target)
+    ms = read_measurements(path, columns=columns)
+    ids = list(ms.pose_ids)
+    pid = target if target in ids else (ids[0] if len(ids) == 1 else None)
+    if pid is None:
+        raise KinrelError(f"measured {target}: {path} holds poses {', '.join(ids)}; expected one pose or one named {target!r}")
+    P = ms.pose(pid).positions
+    R = fk(study.model, t.q)[:3, :3]
+    return (P - P.mean(axis=0)) @ R
+
+
 # ----------------------------------------------------------------------------- run
 def run_study(
     study,

@@ -26,6 +26,10 @@ def register(sub) -> None:
     p.add_argument("--accuracy-checks", metavar="CHECKS.csv", help="add R(t) under the fitted degradation")
     p.add_argument("--r-min", type=float, metavar="R", help="required reliability (figures, calibration plan)")
     p.add_argument("--horizon", type=float, metavar="HOURS", help="end of the R(t) plot (h)")
+    p.add_argument("--measured", action="append", default=[], metavar="TARGET=FILE",
+                   help="repeated measurements of a target (CSV, docs/measurement.md; registered to World): adds the "
+                   "measured vs model ellipses and variances (repeatable)")
+    p.add_argument("--measured-columns", metavar="COLS", help="column layout of the measurement files, e.g. reflector,x,y,z")
     p.add_argument("--dpi", type=int, default=110, metavar="DPI", help="resolution of the embedded figures")
     p.add_argument("--json", action="store_true", help="print a JSON summary (the path written and the results)")
     p.set_defaults(func=run)
@@ -34,7 +38,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from ..report import write_report
+    from ..report import measured_deviations, write_report
     from ..study import load_study
 
     if args.samples is not None and args.samples <= 0:
@@ -51,12 +55,18 @@ def run(args) -> int:
         if not methods:
             raise KinrelError(f"--methods: expected comma-separated names, got {args.methods!r}")
     study = load_study(args.study)
+    measured = {}
+    for item in args.measured:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise KinrelError(f"--measured: expected TARGET=FILE, got {item!r}")
+        measured[name] = measured_deviations(study, name, path, columns=args.measured_columns)
     out = args.output or str(Path(args.study).with_suffix(".html").name)
     with progress_bar(enabled=True) as bar:
         summary = write_report(
             study, out, methods=methods, samples=args.samples, seed=args.seed, target=args.target,
             cloud_samples=args.cloud_samples, failure_log=args.failure_log, accuracy_checks=args.accuracy_checks,
-            r_min=args.r_min, horizon=args.horizon, dpi=args.dpi, progress=bar,
+            r_min=args.r_min, horizon=args.horizon, dpi=args.dpi, progress=bar, measured=measured or None,
         )
     if args.json:
         dump_json(summary)
