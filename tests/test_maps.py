@@ -133,17 +133,29 @@ def test_csv_and_npz(study, tmp_path):
 
 # ------------------------------------------------------------------ Monte-Carlo corrected
 def test_cell_kernel_counts_equal_montecarlo_kernel(study):
+    from kinrel import montecarlo
     from kinrel.montecarlo import _kernel as K
 
     Q = np.array([t.q for t in study.targets])
-    bc = maps.batch_chain(study.errors, study.tolerance, Q)
+    bc = montecarlo.batch_chain(study.errors, study.tolerance, Q)
     keys = maps.cell_keys(11, np.arange(3))
-    blocks = [[c, b * maps.BLOCK] for c in range(3) for b in range(4)]
-    got = maps.cell_counts(bc, keys, blocks).reshape(3, 4, 3).sum(axis=1)
+    blocks = [[c, b * maps.BLOCK, maps.BLOCK] for c in range(3) for b in range(4)]
+    got8 = montecarlo.count_cells(bc, keys, blocks, linear=True).reshape(3, 4, 8).sum(axis=1)
+    got = got8[:, :3]
     for c in range(3):
         cp = K.compile_errors(Problem(study.errors, Q[c], study.tolerance))
-        ref = K.count_inside(cp, keys[c], 0, 4 * maps.BLOCK, linear=True).sum(axis=0)[:3]
+        ref8 = K.count_inside(cp, keys[c], 0, 4 * maps.BLOCK, linear=True).sum(axis=0)
+        ref = ref8[:3]
         assert np.array_equal(got[c], ref)
+        assert np.array_equal(got8[c], ref8)
+        # uneven blocks (not multiples of the lane width), in any order, give the same counts
+        cuts = [0, 1000, 1001, 1500, 4000, 4 * maps.BLOCK]
+        uneven = [[c, a, b - a] for a, b in zip(cuts[:-1], cuts[1:])][::-1]
+        assert np.array_equal(montecarlo.count_cells(bc, keys, uneven, linear=True).sum(axis=0), ref8)
+    with pytest.raises(KinrelError, match="keys"):
+        montecarlo.count_cells(bc, keys[:2], blocks)
+    with pytest.raises(KinrelError, match="cell indices"):
+        montecarlo.count_cells(bc, keys, [[3, 0, 1024]])
 
 
 def test_cv_statistics_match_montecarlo_formula():

@@ -26,9 +26,9 @@ Methods
     plus ``|b|`` times the analytic error bound) as :func:`kinrel.montecarlo.cv`. Cells
     whose first-order model is accurate stop after 4096 samples (the least that certifies
     +-1e-3 when no discordant sample is seen); the others get more, in blocks of 1024, in
-    later rounds. All cells go through one Numba kernel (the lane-vectorised sampling,
-    exact pose, membership and first-order pieces of :mod:`kinrel.montecarlo`, with each
-    cell's own chain arrays), so a cell's counts equal ``count_inside`` of its own
+    later rounds. All cells go through one call of :func:`kinrel.montecarlo.count_cells`
+    per round (the fused Monte Carlo kernel, with each cell's own chain arrays from
+    :func:`kinrel.montecarlo.batch_chain`), so a cell's counts equal those of its own
     compiled problem for the same key.
 ``mc``
     Plain Monte Carlo of the exact kinematics per cell, Wilson interval.
@@ -53,15 +53,15 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Callable, Literal, Mapping, Sequence
 
-import numba as nb
 import numpy as np
 
 from ._validation import KinrelError, KinrelWarning, as_float_array, check_choice, check_positive
 from .errormodel import ErrorModel
-from .kinematics import condition_number, fk, parameter_jacobian, singularity_distances
-from .model import CONST, RX, RY, RZ, RobotModel
+from .kinematics import condition_number, fk, singularity_distances
+from .model import RobotModel
+from .montecarlo import BatchChain, batch_chain, count_cells
 from .propagation import propagate
-from .rotations import invert_transform, make_transform
+from .rotations import make_transform
 
 __all__ = [
     "ReliabilityMap",
@@ -276,286 +276,6 @@ def _empty_eval(n, singularities):
     return out
 
 
-# ================================================================ batched exact kernels
-@dataclass(frozen=True, eq=False)
-class BatchChain:
-    """The fused-kernel arrays of many configurations of one error model and domain.
-
-    Same layout as :class:`kinrel.montecarlo._kernel.Compiled` with a leading cell axis on
-    the configuration-dependent parts: ``vals, c0, s0`` (C, S), ``consts`` (C, NC, 4, 4),
-    ``J`` (C, 6, k). ``fixed`` is a compiled template holding the q-independent arrays
-    (laws, Cholesky factor, domain encodings).
-    """
-
-    kinds: np.ndarray
-    pmap: np.ndarray
-    cidx: np.ndarray
-    vals: np.ndarray
-    c0: np.ndarray
-    s0: np.ndarray
-    consts: np.ndarray
-    J: np.ndarray
-    fixed: Any
-
-    @property
-    def cells(self) -> int:
-        return int(self.vals.shape[0])
-
-
-def _elem_batch(kind: int, v: np.ndarray) -> np.ndarray:
-    T = np.zeros(v.shape + (4, 4))
-    T[..., 0, 0] = T[..., 1, 1] = T[..., 2, 2] = T[..., 3, 3] = 1.0
-    if kind < 3:
-        T[..., kind, 3] = v
-    else:
-        c, s = np.cos(v), np.sin(v)
-        i, j = {RX: (1, 2), RY: (2, 0), RZ: (0, 1)}[kind]
-        T[..., i, i], T[..., i, j], T[..., j, i], T[..., j, j] = c, -s, s, c
-    return T
-
-
-def batch_chain(errors: ErrorModel, domain, q) -> BatchChain:
-    """Compile ``errors`` at every configuration of ``q`` (C, n) for the fused kernels.
-
-    The chain of the error model's parameters is folded per cell exactly as
-    :func:`kinrel.montecarlo.compile_errors` does (the inverse nominal pose prepended, every
-    run of unperturbed elementaries folded into one constant), vectorised over cells.
-    """
-    from .reliability import Problem
-
-    K = _K
-    model = errors.model
-    q = np.ascontiguousarray(np.asarray(q, float).reshape(-1, model.n))
-    C = q.shape[0]
-    pidx = errors.indices
-    mask = np.zeros(len(model.parameter_names), dtype=bool)
-    mask[pidx] = True
-    ch = model.chain(keep=mask)
-    qm = model.to_mechanical(q)
-    where = {int(p): j for j, p in enumerate(pidx)}
-    Tinv = invert_transform(fk(model, q, limits="ignore"))
-    kinds, pmap, cidx, vals, consts = [], [], [], [], []
-    acc = Tinv
-    acc_identity = False
-
-    def flush():
-        nonlocal acc, acc_identity
-        if not acc_identity:
-            kinds.append(CONST), pmap.append(-1), cidx.append(len(consts)), vals.append(np.zeros(C))
-            consts.append(acc)
-        acc = np.broadcast_to(np.eye(4), (C, 4, 4))
-        acc_identity = True
-
-    for e in range(ch.size):
-        kd = int(ch.kinds[e])
-        v = np.full(C, float(ch.values[e]))
-        if ch.joints[e] >= 0:
-            v = v + qm[:, ch.joints[e]]
-        if kd == CONST:
-            acc = acc @ ch.consts[ch.const_index[e]]
-            acc_identity = False
-            continue
-        j = where.get(int(ch.params[e]), -1)
-        if j < 0:
-            acc = acc @ _elem_batch(kd, v)
-            acc_identity = False
-            continue
-        flush()
-        kinds.append(kd), pmap.append(j), cidx.append(-1), vals.append(v)
-    flush()
-    V = np.ascontiguousarray(np.stack(vals, axis=1)) if vals else np.zeros((C, 0))
-    Cs = np.ascontiguousarray(np.stack(consts, axis=1)) if consts else np.zeros((C, 1, 4, 4))
-    J = np.ascontiguousarray(parameter_jacobian(model, q, frame="tool")[..., pidx])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        template = K.compile_errors(Problem(errors, q[0] if C else np.zeros(model.n), domain))
-    ints = lambda x: np.array(x, dtype=np.int64)  # noqa: E731
-    return BatchChain(ints(kinds), ints(pmap), ints(cidx), V, np.cos(V), np.sin(V), Cs, J, template)
-
-
-from .montecarlo import _kernel as _K  # noqa: E402  (the fused Monte Carlo pieces)
-from .montecarlo import _special as _S  # noqa: E402
-
-_params_from_z, _pose, _deviation, _linear, _linear_margin = (
-    _K._params_from_z, _K._pose, _K._deviation, _K._linear, _K._linear_margin)
-_stream_state, _std_normal, _margin_encoded = _S.stream_state, _S.std_normal, _K.margin_encoded
-
-
-@nb.njit(cache=True, parallel=True)
-def _cell_counts_scalar(keys, tcell, tstart, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts, means, codes,
-                        lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, out):
-    """Counts (inside, linear inside, both) of one 1024-sample block per task (cell, start); one sample at a time."""
-    k = means.shape[0]
-    for t in nb.prange(tcell.shape[0]):
-        c = tcell[t]
-        z = np.empty(k)
-        e = np.empty(k)
-        R = np.empty((3, 3))
-        p = np.empty(3)
-        x = np.empty(6)
-        xl = np.empty(6)
-        ny = 0
-        nc = 0
-        nyc = 0
-        key = keys[c]
-        for i in range(tstart[t], tstart[t] + 1024):
-            st = _stream_state(key, i)
-            for j in range(k):
-                st, zz = _std_normal(st, zx, zr)
-                z[j] = zz
-            _params_from_z(z, e, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _pose(kinds, vals[c], c0[c], s0[c], pmap, cidx, consts[c], e, R, p)
-            _deviation(R, p, x)
-            yin = _margin_encoded(dcodes, dparams, x) >= 0.0
-            if yin:
-                ny += 1
-            if do_lin:
-                _linear(J[c], e, xl)
-                if _linear_margin(xl, qM, qo, qptr, rG, rlo, rhi) >= 0.0:
-                    nc += 1
-                    if yin:
-                        nyc += 1
-        out[t, 0] = ny
-        out[t, 1] = nc
-        out[t, 2] = nyc
-
-
-try:  # the lane-vectorised pieces of kinrel.montecarlo (64 samples at a time), when present
-    from .domains import contains_lanes as _contains_lanes
-
-    _lane_normals, _lane_params, _lane_pose, _lane_linear_inside, _LANES = (
-        _K._lane_normals, _K._lane_params, _K._lane_pose, _K._lane_linear_inside, _K.LANES)
-    if 1024 % _LANES:
-        raise AttributeError("lane width")
-except (ImportError, AttributeError):  # pragma: no cover - older Monte Carlo kernel
-    _cell_counts = _cell_counts_scalar
-else:
-
-    @nb.njit(cache=True, parallel=True)
-    def _cell_counts(keys, tcell, tstart, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts, means, codes,
-                     lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, out):
-        """Counts (inside, linear inside, both) of one 1024-sample block per task (cell, start).
-
-        The same lane functions and stream as ``kinrel.montecarlo``'s ``_mc_counts``, with
-        the chain arrays of cell ``tcell[t]``.
-        """
-        k = means.shape[0]
-        L = _LANES
-        for t in nb.prange(tcell.shape[0]):
-            c = tcell[t]
-            S = np.empty(L, dtype=np.uint64)
-            B = np.empty(L, dtype=np.uint64)
-            U = np.empty(L)
-            Z = np.empty((k, L))
-            E = np.empty((k, L))
-            P = np.empty((12, L))
-            C = np.empty(L)
-            Sn = np.empty(L)
-            F = np.empty((3, L), dtype=np.bool_)
-            XL = np.empty((7, L))
-            G = np.empty(L, dtype=np.bool_)
-            ny = 0
-            nc = 0
-            nyc = 0
-            key = keys[c]
-            vc = vals[c]
-            c0c = c0[c]
-            s0c = s0[c]
-            kc = consts[c]
-            Jc = J[c]
-            for g0 in range(tstart[t], tstart[t] + 1024, L):
-                _lane_normals(key, g0, S, B, U, Z, zx, zr)
-                _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-                _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, C, Sn)
-                _contains_lanes(dcodes, dparams, P, F)
-                for l in range(L):
-                    ny += F[2, l]
-                if do_lin:
-                    _lane_linear_inside(Jc, E, XL, G, qM, qo, qptr, rG, rlo, rhi)
-                    for l in range(L):
-                        nc += G[l]
-                        nyc += G[l] & F[2, l]
-            out[t, 0] = ny
-            out[t, 1] = nc
-            out[t, 2] = nyc
-
-
-@nb.njit(cache=True, parallel=True)
-def _cell_deviations(E, kinds, vals, c0, s0, pmap, cidx, consts, dcodes, dparams, X, inside):
-    """Exact deviations X (C, N, 6) and membership of explicit parameter draws E (C, N, k)."""
-    C = vals.shape[0]
-    N = E.shape[1]
-    nb_ = (N + 255) // 256
-    for t in nb.prange(C * nb_):
-        c = t // nb_
-        b = t % nb_
-        R = np.empty((3, 3))
-        p = np.empty(3)
-        x = np.empty(6)
-        for i in range(b * 256, min(N, b * 256 + 256)):
-            _pose(kinds, vals[c], c0[c], s0[c], pmap, cidx, consts[c], E[c, i], R, p)
-            _deviation(R, p, x)
-            inside[c, i] = _margin_encoded(dcodes, dparams, x) >= 0.0
-            for r in range(6):
-                X[c, i, r] = x[r]
-
-
-def exact_deviations(bc: BatchChain, E) -> tuple[np.ndarray, np.ndarray]:
-    """Exact pose deviations of parameter draws at every cell of a :class:`BatchChain`.
-
-    Parameters
-    ----------
-    bc : BatchChain
-    E : (C, N, k) or (N, k) float
-        Parameter deviations (SI, the error model's order); (N, k) is shared by every cell.
-
-    Returns
-    -------
-    X : (C, N, 6) float
-        Deviations ``(dp, dw)`` in each cell's nominal tool frame.
-    inside : (C, N) bool
-        Membership in the domain the chain was compiled with.
-    """
-    E = np.asarray(E, dtype=float)
-    if E.ndim == 2:
-        E = np.broadcast_to(E, (bc.cells,) + E.shape)
-    E = np.ascontiguousarray(E)
-    C, N = E.shape[:2]
-    X = np.empty((C, N, 6))
-    inside = np.empty((C, N), dtype=np.bool_)
-    if C and N:
-        f = bc.fixed
-        _cell_deviations(E, bc.kinds, bc.vals, bc.c0, bc.s0, bc.pmap, bc.cidx, bc.consts, f.dcodes, f.dparams,
-                            X, inside)
-    return X, inside
-
-
-def cell_counts(bc: BatchChain, keys, blocks, *, linear: bool = True) -> np.ndarray:
-    """Integer counts of sample blocks: (inside, linear inside, both) per (cell, block) task.
-
-    Parameters
-    ----------
-    bc : BatchChain
-    keys : (C,) uint64
-        Stream key of each cell.
-    blocks : sequence of (cell, first sample index) pairs, (T, 2) int
-        Each task evaluates samples ``start .. start + 1023`` of that cell's stream.
-
-    Returns
-    -------
-    (T, 3) int64
-    """
-    blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 2)
-    out = np.zeros((blocks.shape[0], 3), dtype=np.int64)
-    if blocks.shape[0]:
-        f = bc.fixed
-        _cell_counts(np.ascontiguousarray(keys, dtype=np.uint64), np.ascontiguousarray(blocks[:, 0]),
-                         np.ascontiguousarray(blocks[:, 1]), bool(linear), _S.ZIG_X, _S.ZIG_R, bc.kinds, bc.vals, bc.c0,
-                         bc.s0, bc.pmap, bc.cidx, bc.consts, f.means, f.codes, f.lpar, f.ldiag, f.orow, f.ocol, f.oval,
-                         f.nonnormal, f.dcodes, f.dparams, bc.J, *f.lin, out)
-    return out
-
-
 def _z(confidence: float) -> float:
     from scipy import stats
 
@@ -651,7 +371,8 @@ def sampled_reliability(bc: BatchChain, keys, r_lin, r_err, *, method: str = "cv
     while todo.size:
         cells = np.repeat(todo, add[todo])
         first = np.concatenate([n[c] + BLOCK * np.arange(add[c]) for c in todo]) if todo.size else np.zeros(0, int)
-        out = cell_counts(bc, keys, np.stack([cells, first], axis=1), linear=linear)
+        blocks = np.stack([cells, first, np.full(cells.size, BLOCK)], axis=1)
+        out = count_cells(bc, keys, blocks, linear=linear)[:, :3]
         np.add.at(cnt, cells, out)
         n[todo] += BLOCK * add[todo]
         t = todo

@@ -44,15 +44,14 @@ from .maps import (
     PortableErrors,
     _jsonable,
     _LIMITING,
-    batch_chain,
     cell_keys,
     evaluate_configurations,
-    exact_deviations,
     fingerprint,
     ik_candidates,
     resolve_seed,
     sampled_reliability,
 )
+from .montecarlo import batch_chain, cell_deviations
 from .rotations import make_transform, matrix_to_rotvec, rotvec_to_matrix
 
 __all__ = [
@@ -387,9 +386,9 @@ def operation_chunk(job: _OpJob, start: int, stop: int) -> dict:
     if job.per_move == "sampled" and pm:
         Ek = np.broadcast_to(E, (K, m, k)).copy()
         Ek[:, :, pm] = sub_pm.sample(K * m, rng).reshape(K, m, len(pm))
-        _, inside = exact_deviations(bc, Ek)
+        _, inside = cell_deviations(bc, Ek)
     else:
-        X, inside = exact_deviations(bc, E)  # (K, m, 6), per-move at 0
+        X, inside = cell_deviations(bc, E)  # (K, m, 6), per-move at 0
     if job.per_move == "conditional" and pm:
         J = parameter_jacobian(errors.model, job.q, frame="tool")[..., errors.indices[pm]]  # (K, 6, p)
         S = sub_pm.covariance

@@ -13,14 +13,29 @@ Registered estimators (``kinrel.reliability.estimate(problem, method, **options)
 ``auto``   the fastest unbiased method for the requested interval
 
 :func:`sample_deviations` returns the exact pose-deviation samples (pose clouds).
+
+Many configurations at once (map cells, path points): :func:`batch_chain` compiles them
+into a :class:`BatchChain`; :func:`count_cells` gives the integer Monte Carlo counts
+(columns :data:`COUNT_COLUMNS`) of any blocks of samples of any cells, bit-identical to the
+single-problem estimators for the same stream key; :func:`cell_deviations` the exact pose
+deviations of given parameter draws at every cell.
 """
-from ._kernel import compile_errors, sample_deviations
+from ._kernel import (
+    COUNT_COLUMNS,
+    BatchChain,
+    batch_chain,
+    cell_deviations,
+    compile_errors,
+    count_cells,
+    sample_deviations,
+)
 from .estimators import baselines, cv, first_order_value, lhs, mc, qmc
 from .rare import directional_is, subset
 from .form import form, sorm
 from .auto import auto
 
 __all__ = [
-    "sample_deviations", "compile_errors", "baselines", "first_order_value",
+    "sample_deviations", "compile_errors", "BatchChain", "batch_chain", "count_cells", "cell_deviations",
+    "COUNT_COLUMNS", "baselines", "first_order_value",
     "mc", "qmc", "lhs", "cv", "directional_is", "subset", "form", "sorm", "auto",
 ]

@@ -15,6 +15,12 @@
   control variate);
 * the domain's encoding for :func:`kinrel.domains.margin_encoded`.
 
+:func:`batch_chain` compiles many configurations ("cells", e.g. the cells of a reliability
+map or the points of a path) at once into a :class:`BatchChain` (the same arrays with a
+leading cell axis); :meth:`BatchChain.from_compiled` is the one-cell batch of a compiled
+problem. :func:`count_cells` is the one counting kernel: any blocks of samples of any
+cells; :func:`count_inside` is its one-cell case.
+
 Each sample's standard normals come from a counter-based stream keyed by (seed, global
 sample index) (see :mod:`._special`), so every kernel gives bit-identical results for
 the same seed whatever the chunking or the thread count; the Monte Carlo counts are
@@ -31,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -217,6 +224,120 @@ def linear_domain(domain) -> tuple:
         np.array(rG, dtype=np.float64).reshape(-1, 6), np.array([r.lo for r in rows], dtype=np.float64),
         np.array([r.hi for r in rows], dtype=np.float64),
     )
+
+
+# ----------------------------------------------------------------------------- cell batches
+@dataclass(frozen=True, eq=False)
+class BatchChain:
+    """The kernel arrays of many configurations ("cells") of one error model and domain.
+
+    Same layout as :class:`Compiled` with a leading cell axis on the configuration-dependent
+    parts: ``vals, c0, s0`` (C, S), ``consts`` (C, NC, 4, 4), ``J`` (C, 6, k); ``kinds``,
+    ``pmap`` and ``cidx`` are shared. ``fixed`` is a :class:`Compiled` holding the
+    q-independent arrays (laws, Cholesky factor, domain encodings, first-order domain).
+    Made by :func:`batch_chain` (many configurations) or :meth:`from_compiled` (one).
+    """
+
+    kinds: np.ndarray
+    pmap: np.ndarray
+    cidx: np.ndarray
+    vals: np.ndarray
+    c0: np.ndarray
+    s0: np.ndarray
+    consts: np.ndarray
+    J: np.ndarray
+    fixed: Any
+
+    @property
+    def cells(self) -> int:
+        return int(self.vals.shape[0])
+
+    @classmethod
+    def from_compiled(cls, cp: Compiled) -> "BatchChain":
+        """The one-cell batch of a compiled problem (views of its arrays, nothing copied)."""
+        return cls(cp.kinds, cp.pmap, cp.cidx, cp.vals[None], cp.c0[None], cp.s0[None], cp.consts[None], cp.J[None], cp)
+
+    def args(self):
+        """Positional arguments of the cell kernels (the order of :meth:`Compiled.args`)."""
+        f = self.fixed
+        return (
+            self.kinds, self.vals, self.c0, self.s0, self.pmap, self.cidx, self.consts,
+            f.means, f.codes, f.lpar, f.ldiag, f.orow, f.ocol, f.oval, f.nonnormal,
+            f.dcodes, f.dparams, self.J, *f.lin,
+        )
+
+
+def _elem_batch(kind: int, v: np.ndarray) -> np.ndarray:
+    T = np.zeros(v.shape + (4, 4))
+    T[..., 0, 0] = T[..., 1, 1] = T[..., 2, 2] = T[..., 3, 3] = 1.0
+    if kind < 3:
+        T[..., kind, 3] = v
+    else:
+        c, s = np.cos(v), np.sin(v)
+        i, j = {RX: (1, 2), RY: (2, 0), RZ: (0, 1)}[kind]
+        T[..., i, i], T[..., i, j], T[..., j, i], T[..., j, j] = c, -s, s, c
+    return T
+
+
+def batch_chain(errors, domain, q) -> BatchChain:
+    """Compile ``errors`` and ``domain`` at every configuration of ``q`` (C, n) for the cell kernels.
+
+    The chain of the error model's parameters is folded per cell exactly as
+    :func:`compile_errors` does (the inverse nominal pose prepended, every run of
+    unperturbed elementaries folded into one constant), vectorised over cells.
+    """
+    import warnings
+
+    from ..reliability import Problem
+    from ..rotations import invert_transform
+
+    model = errors.model
+    q = np.ascontiguousarray(np.asarray(q, float).reshape(-1, model.n))
+    C = q.shape[0]
+    pidx = errors.indices
+    mask = np.zeros(len(model.parameter_names), dtype=bool)
+    mask[pidx] = True
+    ch = model.chain(keep=mask)
+    qm = model.to_mechanical(q)
+    where = {int(p): j for j, p in enumerate(pidx)}
+    Tinv = invert_transform(fk(model, q, limits="ignore"))
+    kinds, pmap, cidx, vals, consts = [], [], [], [], []
+    acc = Tinv
+    acc_identity = False
+
+    def flush():
+        nonlocal acc, acc_identity
+        if not acc_identity:
+            kinds.append(CONST), pmap.append(-1), cidx.append(len(consts)), vals.append(np.zeros(C))
+            consts.append(acc)
+        acc = np.broadcast_to(np.eye(4), (C, 4, 4))
+        acc_identity = True
+
+    for e in range(ch.size):
+        kd = int(ch.kinds[e])
+        v = np.full(C, float(ch.values[e]))
+        if ch.joints[e] >= 0:
+            v = v + qm[:, ch.joints[e]]
+        if kd == CONST:
+            acc = acc @ ch.consts[ch.const_index[e]]
+            acc_identity = False
+            continue
+        j = where.get(int(ch.params[e]), -1)
+        if j < 0:
+            acc = acc @ _elem_batch(kd, v)
+            acc_identity = False
+            continue
+        flush()
+        kinds.append(kd), pmap.append(j), cidx.append(-1), vals.append(v)
+    flush()
+    V = np.ascontiguousarray(np.stack(vals, axis=1)) if vals else np.zeros((C, 0))
+    Cs = np.ascontiguousarray(np.stack(consts, axis=1)) if consts else np.zeros((C, 1, 4, 4))
+    J = np.ascontiguousarray(parameter_jacobian(model, q, frame="tool")[..., pidx])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        template = compile_errors(Problem(errors, q[0] if C else np.zeros(model.n), domain))
+    ints = lambda x: np.array(x, dtype=np.int64)  # noqa: E731
+    return BatchChain(ints(kinds), ints(pmap), ints(cidx), V, np.cos(V), np.sin(V), Cs, J, template)
 
 
 # ----------------------------------------------------------------------------- njit core
@@ -740,14 +861,15 @@ def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
 
 
 @nb.njit(cache=True, parallel=True)
-def _mc_counts(key, start, n, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
-               means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, out):
-    """Counts per 4096-block of samples start..start+n-1: (inside, lin inside, both, n,
-    inside position part, inside orientation part, each part and lin inside)."""
+def _block_counts(keys, tcell, tstart, tsize, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
+                  means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
+                  out):
+    """Counts (the columns of COUNT_COLUMNS) of one block of samples per task t: samples
+    tstart[t] .. tstart[t] + tsize[t] - 1 of the stream keys[c] of cell c = tcell[t], with
+    that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells)."""
     k = means.shape[0]
     L = LANES
-    nblk = (n + 4095) // 4096
-    for b in nb.prange(nblk):
+    for t in nb.prange(tcell.shape[0]):
         S = np.empty(L, dtype=np.uint64)
         B = np.empty(L, dtype=np.uint64)
         U = np.empty(L)
@@ -759,8 +881,15 @@ def _mc_counts(key, start, n, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, c
         F = np.empty((3, L), dtype=np.bool_)
         XL = np.empty((7, L))
         G = np.empty(L, dtype=np.bool_)
-        i0 = b * 4096
-        i1 = min(n, i0 + 4096)
+        c = tcell[t]
+        key = keys[c]
+        vc = vals[c]
+        c0c = c0[c]
+        s0c = s0[c]
+        kc = consts[c]
+        Jc = J[c]
+        i0 = tstart[t]
+        i1 = i0 + tsize[t]
         ny = 0
         nc = 0
         nyc = 0
@@ -770,29 +899,29 @@ def _mc_counts(key, start, n, do_lin, zx, zr, kinds, vals, c0, s0, pmap, cidx, c
         noc = 0
         for g0 in range(i0, i1, L):
             nl = min(L, i1 - g0)
-            _lane_normals(key, start + g0, S, B, U, Z, zx, zr)
+            _lane_normals(key, g0, S, B, U, Z, zx, zr)
             _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, C, Sn)
             contains_lanes(dcodes, dparams, P, F)
             for l in range(nl):
                 npos += F[0, l]
                 nori += F[1, l]
                 ny += F[2, l]
             if do_lin:
-                _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi)
+                _lane_linear_inside(Jc, E, XL, G, qM, qo, qptr, rG, rlo, rhi)
                 for l in range(nl):
                     nc += G[l]
                     nyc += G[l] & F[2, l]
                     npc += G[l] & F[0, l]
                     noc += G[l] & F[1, l]
-        out[b, 0] = ny
-        out[b, 1] = nc
-        out[b, 2] = nyc
-        out[b, 3] = i1 - i0
-        out[b, 4] = npos
-        out[b, 5] = nori
-        out[b, 6] = npc
-        out[b, 7] = noc
+        out[t, 0] = ny
+        out[t, 1] = nc
+        out[t, 2] = nyc
+        out[t, 3] = i1 - i0
+        out[t, 4] = npos
+        out[t, 5] = nori
+        out[t, 6] = npc
+        out[t, 7] = noc
 
 
 @nb.njit(cache=True)
@@ -910,21 +1039,116 @@ def _dev_samples(key, start, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
                     E[i, j] = El[j, l]
 
 
+@nb.njit(cache=True, parallel=True)
+def _cell_deviations(E, kinds, vals, c0, s0, pmap, cidx, consts, dcodes, dparams, X, inside):
+    """Exact deviations X (C, N, 6) and membership of explicit parameter draws E (C, N, k)."""
+    C = vals.shape[0]
+    N = E.shape[1]
+    nb_ = (N + 255) // 256
+    for t in nb.prange(C * nb_):
+        c = t // nb_
+        b = t % nb_
+        R = np.empty((3, 3))
+        p = np.empty(3)
+        x = np.empty(6)
+        for i in range(b * 256, min(N, b * 256 + 256)):
+            _pose(kinds, vals[c], c0[c], s0[c], pmap, cidx, consts[c], E[c, i], R, p)
+            _deviation(R, p, x)
+            inside[c, i] = margin_encoded(dcodes, dparams, x) >= 0.0
+            for r in range(6):
+                X[c, i, r] = x[r]
+
+
 # ----------------------------------------------------------------------------- Python API
 COUNT_COLUMNS = ("inside", "linear_inside", "both", "samples", "position_inside", "orientation_inside",
                  "position_and_linear", "orientation_and_linear")
 
 
+def count_cells(cells: BatchChain, keys, blocks, *, linear: bool = False) -> np.ndarray:
+    """Integer Monte Carlo counts of blocks of samples of many cells (one fused kernel).
+
+    Every sample of cell ``c`` has index ``i`` on the counter-based stream of ``keys[c]``;
+    its standard normals, parameters, exact pose deviation (with the cell's own chain
+    arrays), membership and, with ``linear``, first-order membership are computed by the
+    lane kernels of this module. A block's counts therefore depend only on the cell, the
+    key and the sample indices, never on the blocking, the other blocks or the threads:
+    the counts of samples ``0 .. n - 1`` of a one-cell batch
+    (:meth:`BatchChain.from_compiled`) summed over any blocking equal
+    :func:`count_inside`'s, which is this function on that batch.
+
+    Parameters
+    ----------
+    cells : BatchChain
+        From :func:`batch_chain` or :meth:`BatchChain.from_compiled`.
+    keys : (C,) uint64
+        Stream key of each cell (e.g. ``seed_key(seed)[0]``, ``kinrel.maps.cell_keys``).
+    blocks : (T, 3) int
+        One task per row ``(cell, first sample index, number of samples)``: samples
+        ``first .. first + number - 1`` of that cell's stream.
+    linear : bool
+        Also count the first-order (control variate) columns; they are 0 otherwise.
+
+    Returns
+    -------
+    (T, 8) int64
+        Columns :data:`COUNT_COLUMNS`: exact inside, linear inside, both, samples, inside
+        the position primitives, inside the orientation primitives (see :func:`parts`),
+        and each of those two with linear inside.
+    """
+    keys = np.ascontiguousarray(keys, dtype=np.uint64).reshape(-1)
+    blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 3)
+    if keys.shape[0] != cells.cells:
+        raise KinrelError(f"keys: expected one key per cell ({cells.cells}), got {keys.shape[0]}")
+    out = np.zeros((blocks.shape[0], 8), dtype=np.int64)
+    if blocks.shape[0]:
+        tcell, tstart, tsize = (np.ascontiguousarray(blocks[:, j]) for j in range(3))
+        if tcell.min() < 0 or tcell.max() >= cells.cells:
+            raise KinrelError(f"blocks: expected cell indices in 0..{cells.cells - 1}, got {tcell.min()}..{tcell.max()}")
+        if tstart.min() < 0 or tsize.min() < 0:
+            raise KinrelError("blocks: expected first sample indices and sample numbers >= 0")
+        _block_counts(keys, tcell, tstart, tsize, bool(linear), ZIG_X, ZIG_R, *cells.args(), out)
+    return out
+
+
 def count_inside(cp: Compiled, key, start: int, n: int, *, linear: bool = False) -> np.ndarray:
-    """Per-block integer counts (nblocks, 8), columns :data:`COUNT_COLUMNS`: exact inside,
-    linear inside, both, samples, inside the position primitives, inside the orientation
-    primitives (see :func:`parts`), and each of those two with linear inside."""
+    """Per-block integer counts (nblocks, 8), columns :data:`COUNT_COLUMNS`, of samples
+    ``start .. start + n - 1`` of one compiled problem, in blocks of :data:`BLOCK` samples:
+    :func:`count_cells` on its one-cell batch."""
     if start % BLOCK:
         raise ValueError("start must be a multiple of the block size")
-    out = np.zeros(((n + BLOCK - 1) // BLOCK, 8), dtype=np.int64)
-    if n > 0:
-        _mc_counts(np.uint64(key), np.int64(start), np.int64(n), bool(linear), ZIG_X, ZIG_R, *cp.args(), out)
-    return out
+    first = start + BLOCK * np.arange((max(n, 0) + BLOCK - 1) // BLOCK, dtype=np.int64)
+    blocks = np.stack([np.zeros_like(first), first, np.minimum(BLOCK, start + n - first)], axis=1)
+    return count_cells(BatchChain.from_compiled(cp), np.array([key], dtype=np.uint64), blocks, linear=linear)
+
+
+def cell_deviations(cells: BatchChain, E) -> tuple[np.ndarray, np.ndarray]:
+    """Exact pose deviations of given parameter draws at every cell of a :class:`BatchChain`.
+
+    Parameters
+    ----------
+    cells : BatchChain
+    E : (C, N, k) or (N, k) float
+        Parameter deviations (SI, the error model's order); (N, k) is shared by every cell.
+
+    Returns
+    -------
+    X : (C, N, 6) float
+        Deviations ``(dp, dw)`` in each cell's nominal tool frame.
+    inside : (C, N) bool
+        Membership in the domain the batch was compiled with.
+    """
+    E = np.asarray(E, dtype=float)
+    if E.ndim == 2:
+        E = np.broadcast_to(E, (cells.cells,) + E.shape)
+    E = np.ascontiguousarray(E)
+    C, N = E.shape[:2]
+    X = np.empty((C, N, 6))
+    inside = np.empty((C, N), dtype=np.bool_)
+    if C and N:
+        f = cells.fixed
+        _cell_deviations(E, cells.kinds, cells.vals, cells.c0, cells.s0, cells.pmap, cells.cidx, cells.consts,
+                         f.dcodes, f.dparams, X, inside)
+    return X, inside
 
 
 def margins(cp: Compiled, Z: np.ndarray, *, uniform: bool = False, linear: bool = False):
