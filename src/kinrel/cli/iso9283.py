@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from ..measurement import ANGLE_UNITS, LENGTH_UNITS, iso9283, read_commanded, read_measurements
+from ._common import dump_json
 
 HELP = "ISO 9283 pose accuracy (AP) and repeatability (RP) from a measurement CSV"
 
@@ -44,8 +44,7 @@ def run(args) -> int:
                              angle_unit=args.angle_unit)
     report = iso9283(meas, cmd)
     if args.json:
-        json.dump(report.to_dict(length_unit=args.output_length_unit, angle_unit="deg"), sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        dump_json(report.to_dict(length_unit=args.output_length_unit, angle_unit="deg"))
     else:
         sys.stdout.write(report.table(length_unit=args.output_length_unit, angle_unit="deg") + "\n")
     return 0

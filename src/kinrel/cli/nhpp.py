@@ -1,7 +1,6 @@
 """``kinrel nhpp LOG.csv``: power-law NHPP (Crow-AMSAA) of one repairable system, with trend tests."""
 from __future__ import annotations
 
-import json
 import sys
 
 from .._validation import KinrelError, check_positive
@@ -14,6 +13,7 @@ from ..lifetime import (
     recommend_model,
 )
 from .weibull import add_log_arguments, parse_columns
+from ._common import dump_json
 
 
 def register(subparsers) -> None:
@@ -85,8 +85,7 @@ def run(args) -> int:
         "source": log.source,
     }
     if args.json:
-        json.dump(out, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        dump_json(out)
         return 0
     pc = f"{100 * fit.confidence:g}%"
     lines = [

@@ -1,12 +1,12 @@
 """``kinrel weibull LOG.csv``: two-parameter Weibull (MLE, right censoring) from a failure log."""
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 from .._validation import KinrelError
 from ..lifetime import fit_weibull, read_failure_log
+from ._common import dump_json
 
 
 def parse_columns(items) -> dict:
@@ -78,8 +78,7 @@ def run(args) -> int:
         "source": log.source,
     }
     if args.json:
-        json.dump(out, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        dump_json(out)
         return 0
     pc = f"{100 * fit.confidence:g}%"
     lines = [
