@@ -165,6 +165,22 @@ def _side_limits(height: float, side: str, name: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _set_axis_geometry(obj) -> None:
+    """Validate height/axis/side/center of an axial domain and store axis, limits and basis."""
+    h = _radius(obj.height, "height", allow_inf=True)
+    a = axis_vector(obj.axis)
+    lo, hi = _side_limits(h, obj.side, "side")
+    e1, e2 = _perp_basis(a)
+    _set(obj, height=h, axis=_frozen(a), center=_frozen(_vec3(obj.center, "center")))
+    _set(obj, _lo=lo, _hi=hi, _e1=_frozen(e1), _e2=_frozen(e2))
+
+
+def _axial_radial(obj, x) -> tuple[np.ndarray, np.ndarray]:
+    """Axial coordinate and radial distance of the position part of ``x`` (..., 6) about ``obj``'s axis."""
+    v = x[..., :3] - obj.center
+    return v @ obj.axis, np.hypot(v @ obj._e1, v @ obj._e2)
+
+
 def _tilt(dw: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Angle between axis ``a`` and ``R_dev a`` for rotation vectors ``dw`` (..., 3)."""
     Ra = rotvec_to_matrix(dw) @ a
@@ -323,13 +339,8 @@ class Cylinder(Domain):
     kind = "position"
 
     def __post_init__(self):
-        r = _radius(self.radius, "radius")
-        h = _radius(self.height, "height", allow_inf=True)
-        a = axis_vector(self.axis)
-        lo, hi = _side_limits(h, self.side, "side")
-        e1, e2 = _perp_basis(a)
-        _set(self, radius=r, height=h, axis=_frozen(a), center=_frozen(_vec3(self.center, "center")))
-        _set(self, _lo=lo, _hi=hi, _e1=_frozen(e1), _e2=_frozen(e2))
+        _set(self, radius=_radius(self.radius, "radius"))
+        _set_axis_geometry(self)
 
     @property
     def limits(self) -> tuple[float, float]:
@@ -337,10 +348,7 @@ class Cylinder(Domain):
         return self._lo, self._hi
 
     def margin(self, x):
-        x = as_deviation(x)
-        v = x[..., :3] - self.center
-        ax = v @ self.axis
-        rad = np.hypot(v @ self._e1, v @ self._e2)
+        ax, rad = _axial_radial(self, as_deviation(x))
         m = self.radius - rad
         with np.errstate(invalid="ignore"):
             m = np.minimum(m, np.minimum(ax - self._lo, self._hi - ax))
@@ -590,12 +598,8 @@ class Coupled(Domain):
         t = check_positive(self.tilt_max, "tilt_max")
         if t > np.pi:
             raise KinrelError(f"tilt_max: expected an angle in (0, pi] rad, got {t:g}")
-        h = _radius(self.height, "height", allow_inf=True)
-        a = axis_vector(self.axis)
-        lo, hi = _side_limits(h, self.side, "side")
-        e1, e2 = _perp_basis(a)
-        _set(self, radius_max=r, tilt_max=t, height=h, axis=_frozen(a), center=_frozen(_vec3(self.center, "center")))
-        _set(self, _lo=lo, _hi=hi, _e1=_frozen(e1), _e2=_frozen(e2))
+        _set(self, radius_max=r, tilt_max=t)
+        _set_axis_geometry(self)
 
     @property
     def limits(self) -> tuple[float, float]:
@@ -603,9 +607,7 @@ class Coupled(Domain):
 
     def margin(self, x):
         x = as_deviation(x)
-        v = x[..., :3] - self.center
-        ax = v @ self.axis
-        rad = np.hypot(v @ self._e1, v @ self._e2)
+        ax, rad = _axial_radial(self, x)
         tilt = _tilt(x[..., 3:], self.axis)
         m = self.radius_max * (1.0 - np.hypot(rad / self.radius_max, tilt / self.tilt_max))
         with np.errstate(invalid="ignore"):
