@@ -317,6 +317,17 @@ def fk_serial(kinds, values, joints, cidx, consts, qm, out):
     _fk_range(0, qm.shape[0], kinds, values, joints, cidx, consts, cs, sn, qm, out)
 
 
+@nb.njit(cache=True)
+def fk_poses(kinds, values, joints, cidx, consts, qm, out):
+    """:func:`fk_serial` pose by pose, without lane groups: for a few poses, which then do not
+    pay the lane code's compilation (seconds on a first run) for nothing."""
+    cs = np.zeros(kinds.shape[0])
+    sn = np.zeros(kinds.shape[0])
+    _const_trig(kinds, values, joints, True, cs, sn)
+    for k in range(qm.shape[0]):
+        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out)
+
+
 @nb.njit(cache=True, inline="always")
 def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp):
     """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame.
@@ -437,11 +448,11 @@ def _joints_ok(qm, limits, check):
 
 @nb.njit(cache=True)
 def fk_small(qm, limits, check, kinds, values, joints, cidx, consts, out):
-    """:func:`fk_serial` at mechanical angles qm that :func:`_joints_ok` accepts (True);
+    """:func:`fk_poses` at mechanical angles qm that :func:`_joints_ok` accepts (True);
     False, nothing computed, otherwise (the caller then validates and reports)."""
     if not _joints_ok(qm, limits, check):
         return False
-    fk_serial(kinds, values, joints, cidx, consts, qm, out)
+    fk_poses(kinds, values, joints, cidx, consts, qm, out)
     return True
 
 

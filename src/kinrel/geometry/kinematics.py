@@ -40,8 +40,10 @@ from numpy.typing import ArrayLike
 
 from kinrel._core.validation import check_choice
 from kinrel.geometry.fanuc import fanuc_structure
+from kinrel.geometry.kernels import LANES as _LANES
 from kinrel.geometry.kernels import all_finite as _all_finite
 from kinrel.geometry.kernels import fk_parallel as _fk_parallel
+from kinrel.geometry.kernels import fk_poses as _fk_poses
 from kinrel.geometry.kernels import fk_serial as _fk_serial
 from kinrel.geometry.kernels import fk_small as _fk_small
 from kinrel.geometry.kernels import jac_parallel as _jac_parallel
@@ -70,7 +72,10 @@ SERIAL_BELOW = 512
 
 
 def _fk_kernel(n_poses: int) -> Any:
-    """The FK kernel for a batch of ``n_poses`` (serial below :data:`SERIAL_BELOW`)."""
+    """The FK kernel for a batch of ``n_poses``: pose by pose below one lane group, serial lane
+    groups below :data:`SERIAL_BELOW`, parallel above."""
+    if n_poses < _LANES:
+        return _fk_poses
     return _fk_serial if n_poses < SERIAL_BELOW else _fk_parallel
 
 
