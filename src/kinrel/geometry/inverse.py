@@ -41,6 +41,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from kinrel._core.display import dataframe, field_item, quantity, summary, vector_columns
 from kinrel._core.validation import KinrelError, as_float_array, check_choice
 from kinrel.geometry.fanuc import BRANCH_LABELS, _wrap, fanuc_ik_candidates, fanuc_structure
 from kinrel.geometry.kinematics import fk_checked
@@ -65,6 +66,9 @@ Method = Literal["auto", "analytic", "numerical"]
 _METHODS = ("auto", "analytic", "numerical")
 
 
+@summary(field_item(len, "solutions"), "branch", "method", "complete",
+         quantity("max_residual", lambda s: float(np.max(s.residual[:, 0])) if len(s) else None, "mm", fmt=".2g"),
+         field_item(lambda s: True if s.singular else None, "singular"))
 @dataclass(frozen=True)
 class IKSolutions:
     """Inverse-kinematics solutions for one target pose.
@@ -105,6 +109,16 @@ class IKSolutions:
 
     def __len__(self) -> int:
         return int(self.q.shape[0])
+
+    def to_dataframe(self):
+        """One row per solution as a ``pandas.DataFrame`` (needs pandas): ``branch``, ``q1_deg`` ...,
+        ``turns1`` ..., ``position_residual_mm``, ``orientation_residual_deg``."""
+        n = self.q.shape[1]
+        cols = {"branch": list(self.branch), **vector_columns(self.q, [f"q{j + 1}" for j in range(n)], "deg"),
+                **{f"turns{j + 1}": self.turns[:, j] for j in range(n)},
+                **vector_columns(self.residual[:, :1], ["position_residual"], "mm"),
+                **vector_columns(self.residual[:, 1:], ["orientation_residual"], "deg")}
+        return dataframe(cols, "IKSolutions")
 
     def closest(self, q_ref: ArrayLike) -> np.ndarray:
         """The solution nearest to ``q_ref`` (max joint difference)."""

@@ -38,6 +38,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from kinrel._core.display import summary
 from kinrel._core.validation import check_choice
 from kinrel.geometry.fanuc import fanuc_structure
 from kinrel.geometry.kernels import all_finite as _all_finite
@@ -284,6 +285,7 @@ def condition_number(model: RobotModel, q: ArrayLike, *, length: float | None = 
         return np.where(s[..., -1] > 1e-15 * s[..., 0], s[..., 0] / s[..., -1], np.inf)
 
 
+@summary()
 @dataclass(frozen=True)
 class SingularityDistances:
     """Distances to singular configurations, each of shape (...,).

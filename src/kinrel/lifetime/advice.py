@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from kinrel._core.display import field_item, summary
 from kinrel._core.validation import KinrelError, check_probability
 from kinrel.lifetime.logs import FailureLog
 from kinrel.lifetime.nhpp import PowerLawFit, fit_power_law, laplace_test, mil_hdbk_189_test
@@ -16,6 +17,8 @@ from kinrel.lifetime.weibull import WeibullFit, fit_weibull
 __all__ = ["ModelAdvice", "recommend_model"]
 
 
+@summary("model", "reason", field_item(lambda a: len(a.trend_tests), "trend_tests"), field_item("power_law.beta", "beta"),
+         field_item("weibull.shape", "weibull_shape"))
 @dataclass(frozen=True)
 class ModelAdvice:
     """Which model the log supports and why.

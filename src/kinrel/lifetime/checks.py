@@ -22,6 +22,7 @@ import numpy as np
 from scipy import optimize
 from scipy.special import stdtrit
 
+from kinrel._core.display import dataframe, estimate, field_item, parameter_frame, summary
 from kinrel._core.validation import (
     KinrelError,
     as_float_array,
@@ -61,6 +62,8 @@ def _series(times, values):
     return t[order], y[order]
 
 
+@summary("model", estimate("slope", "slope", ci="slope_ci", level="confidence", fmt="g"), "intercept",
+         estimate("relative_gain", "relative_gain", half_width="relative_gain_se", fmt="g"), "r2", "aicc", "n_obs")
 @dataclass(frozen=True)
 class RegressionFit:
     """Least-squares fit ``y = intercept + slope * f(t)`` with iid Gaussian errors.
@@ -113,6 +116,15 @@ class RegressionFit:
         check_choice(self.model, "model", ("weibull", "linear"))
         object.__setattr__(self, "cov", as_float_array(self.cov, "cov", tail=(2, 2)))
 
+    def to_dataframe(self):
+        """The fitted parameters as a ``pandas.DataFrame`` (needs pandas): rows ``intercept``,
+        ``slope`` (with ``slope_ci``), ``relative_gain``; columns ``parameter``, ``unit`` (empty:
+        the unit of the checked value, per regressor unit), ``estimate``, ``std_error``, ``ci_low``, ``ci_high``."""
+        return parameter_frame("RegressionFit", ("intercept", "slope", "relative_gain"),
+                               (self.intercept, self.slope, self.relative_gain),
+                               std_error=(float(np.sqrt(self.cov[0, 0])), self.slope_se, self.relative_gain_se),
+                               ci_low=(None, self.slope_ci[0], None), ci_high=(None, self.slope_ci[1], None))
+
     def regressor(self, t) -> np.ndarray:
         t = as_float_array(t, "t")
         return weibull_phi(t, self.shape, self.scale) if self.model == "weibull" else t
@@ -137,6 +149,7 @@ class RegressionFit:
         return CovarianceDegradation(sigma0, gain, self.shape, self.scale, direction, gamma, reset)
 
 
+@summary("model", "y0", "drift", "diffusion", "noise", "aicc", "n_obs")
 @dataclass(frozen=True)
 class WienerFit:
     """Wiener-process degradation path observed with measurement noise.
@@ -167,6 +180,12 @@ class WienerFit:
     values: np.ndarray
     model: str = "wiener"
     n_params: int = 4
+
+    def to_dataframe(self):
+        """The four parameters (``y0``, ``drift``, ``diffusion``, ``noise``) as a ``pandas.DataFrame``
+        (needs pandas), estimates only (the fit gives no intervals; those columns are NaN)."""
+        return parameter_frame("WienerFit", ("y0", "drift", "diffusion", "noise"),
+                               (self.y0, self.drift, self.diffusion, self.noise))
 
     def mean(self, t) -> np.ndarray:
         """Path mean y0 + drift t; same shape as t."""
@@ -311,6 +330,7 @@ def fit_degradation(
     return fitter(t, y, shape=shape, scale=scale, confidence=confidence)
 
 
+@summary("best", "names", field_item("delta_aic", "delta_aic"))
 @dataclass(frozen=True)
 class DegradationModelComparison:
     """Degradation models ranked by AIC (smallest first).
@@ -336,6 +356,11 @@ class DegradationModelComparison:
     aicc: np.ndarray
     best: str
     summary: str
+
+    def to_dataframe(self):
+        """One row per model, best first (needs pandas): ``model``, ``aic``, ``aicc``, ``delta_aic``, ``weight``."""
+        return dataframe({"model": list(self.names), "aic": self.aic, "aicc": self.aicc, "delta_aic": self.delta_aic,
+                          "weight": self.weights}, "DegradationModelComparison")
 
 
 def compare_degradation_models(
@@ -400,6 +425,8 @@ def simulate_accuracy_checks(times, *, baseline: float, gain: float, shape: floa
     return baseline * (1 + gain * weibull_phi(t, shape, scale)) + noise_sd * rng.standard_normal(t.shape)
 
 
+@summary(field_item(lambda c: c.hours.size, "checks"), field_item(lambda c: float(c.hours[-1]) if c.hours.size else None, "last_h"),
+         "value_name", "source")
 @dataclass(frozen=True)
 class AccuracyChecks:
     """Periodic accuracy checks: times (hours, shape (n,)) and one scalar measure (n,)."""
@@ -408,6 +435,10 @@ class AccuracyChecks:
     values: np.ndarray
     value_name: str
     source: str = "<array>"
+
+    def to_dataframe(self):
+        """One row per check (needs pandas): ``time_h`` and the measure, named ``value_name``."""
+        return dataframe({"time_h": self.hours, self.value_name: self.values}, "AccuracyChecks")
 
     def __post_init__(self):
         t, y = _series(self.hours, self.values)
@@ -459,6 +490,7 @@ def read_accuracy_checks(path, *, value_column: str = "trace_mm2", time_column: 
 # Horizon validation (the paper's Table 13)
 # ---------------------------------------------------------------------------------------
 
+@summary("horizon", "train_end", "n_train", "predicted", "observed", "relative_error")
 @dataclass(frozen=True)
 class HorizonRow:
     """One row: fit on checks with t <= train_end, predict the check at ``horizon``.
@@ -474,12 +506,23 @@ class HorizonRow:
     relative_error: float
 
 
+@summary("model", field_item(lambda v: len(v.rows), "rows"),
+         field_item(lambda v: max((abs(r.relative_error) for r in v.rows), default=None), "max_abs_relative_error"))
 @dataclass(frozen=True)
 class HorizonValidation:
     """Rows of predicted vs observed values (see :func:`horizon_validation`)."""
 
     rows: tuple
     model: str
+
+    def to_dataframe(self):
+        """One row per horizon (needs pandas): ``horizon_h``, ``train_end_h``, ``n_train``, ``predicted``,
+        ``observed``, ``relative_error``."""
+        rows = self.rows
+        return dataframe({"horizon_h": [r.horizon for r in rows], "train_end_h": [r.train_end for r in rows],
+                          "n_train": [r.n_train for r in rows], "predicted": [r.predicted for r in rows],
+                          "observed": [r.observed for r in rows], "relative_error": [r.relative_error for r in rows]},
+                         "HorizonValidation")
 
     def as_dicts(self) -> list[dict]:
         return [dict(vars(r)) for r in self.rows]

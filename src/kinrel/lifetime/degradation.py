@@ -37,6 +37,7 @@ from typing import Callable, Literal, Sequence
 import numpy as np
 from scipy import optimize
 
+from kinrel._core.display import field_item, summary
 from kinrel._core.validation import (
     KinrelError,
     as_float_array,
@@ -58,6 +59,7 @@ __all__ = [
 ResetMode = Literal["total", "excess"]
 
 
+@summary()
 @dataclass(frozen=True)
 class DegradationPreset:
     """Named parameter values for the degradation model.
@@ -142,6 +144,7 @@ def _calibration_times(calibrations):
     return np.sort(c)
 
 
+@summary(field_item("sigma0", "sigma0"), "gain", "shape", field_item("scale", "scale_h"), "gamma", "reset")
 @dataclass(frozen=True)
 class CovarianceDegradation:
     """Σq(t) = Σq(0) + β D Φ(t) with calibration resets (see the module docstring).

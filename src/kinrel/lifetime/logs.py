@@ -27,6 +27,7 @@ from typing import Literal, Mapping
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, summary
 from kinrel._core.validation import KinrelError, as_float_array, check_choice
 
 __all__ = ["FailureLog", "read_failure_log"]
@@ -50,6 +51,7 @@ _LIVES_WAY_OUT = ("if the rows are ages of independent components (suspensions i
                   "as kind='lives' (kinrel weibull --kind lives)")
 
 
+@summary("kind", field_item(lambda g: g.hours.size, "rows"), "n_failures", "n_censored", field_item("end_hours", "end_h"), "source")
 @dataclass(frozen=True)
 class FailureLog:
     """A failure log: one row per event, in file order.
@@ -141,6 +143,18 @@ class FailureLog:
         object.__setattr__(self, "lines", lines)
 
     # -- summaries -------------------------------------------------------------------
+    def to_dataframe(self):
+        """One row per event, in file order (needs pandas): ``time_h``, ``failure``, ``accuracy``
+        (where the log has it), ``date`` (where it has dates), ``line``."""
+        cols = {"time_h": self.hours, "failure": self.failure}
+        if self.accuracy is not None:
+            cols["accuracy"] = self.accuracy
+        if self.dates is not None:
+            cols["date"] = self.dates
+        if self.lines is not None:
+            cols["line"] = self.lines
+        return dataframe(cols, "FailureLog")
+
     @property
     def n_failures(self) -> int:
         return int(self.failure.sum())

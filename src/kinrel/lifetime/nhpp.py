@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 from scipy import stats
 
+from kinrel._core.display import estimate, field_item, parameter_frame, summary
 from kinrel._core.validation import (
     KinrelError,
     as_float_array,
@@ -67,6 +68,7 @@ def _from_log(source, end_time):
     return source, end_time
 
 
+@summary("name", "statistic", "p_value", "df", "direction")
 @dataclass(frozen=True)
 class TrendTest:
     """A test of H0: constant failure intensity (HPP) against a monotone trend.
@@ -154,6 +156,8 @@ def mil_hdbk_189_test(failure_times, end_time=None) -> TrendTest:
                      "increasing" if stat < df else "decreasing" if stat > df else "none")
 
 
+@summary(estimate("beta", "beta", ci="beta_ci", level="confidence", fmt="g"), "lam", "beta_unbiased", "n_failures",
+         field_item("end_time", "end_h"), "truncation")
 @dataclass(frozen=True)
 class PowerLawFit:
     """Power-law NHPP (Crow-AMSAA) fitted to one repairable system.
@@ -190,6 +194,14 @@ class PowerLawFit:
     def __post_init__(self):
         settle_record(self, positive=("beta", "lam", "end_time"), intervals=("beta_ci",))
         check_choice(self.truncation, "truncation", ("time", "failure"))
+
+    def to_dataframe(self):
+        """The parameters as a ``pandas.DataFrame`` (needs pandas): rows ``beta`` (with its
+        interval at ``confidence``), ``beta_unbiased`` and ``lam`` (failures / hour**beta);
+        columns ``parameter``, ``unit``, ``estimate``, ``std_error`` (NaN), ``ci_low``, ``ci_high``."""
+        return parameter_frame("PowerLawFit", ("beta", "beta_unbiased", "lam"), (self.beta, self.beta_unbiased, self.lam),
+                               units=("", "", "1/h^beta"), ci_low=(self.beta_ci[0], None, None),
+                               ci_high=(self.beta_ci[1], None, None))
 
     def expected_failures(self, t):
         """N(t) = lam t**beta; same shape as t."""
@@ -250,6 +262,7 @@ def fit_power_law(failure_times, end_time=None, *, confidence: float = 0.95) -> 
     return PowerLawFit(float(beta), float(lam), float(unbiased), ci, n, end, trunc, float(ll), confidence)
 
 
+@summary()
 @dataclass(frozen=True)
 class CramerVonMises:
     """Crow's Cramér–von Mises goodness-of-fit statistic for the power law.
@@ -306,6 +319,7 @@ def cramer_von_mises(failure_times, end_time=None, *, n_sim: int = 4000, seed: i
     return CramerVonMises(stat, float(p), m, n_sim)
 
 
+@summary()
 @dataclass(frozen=True)
 class NHPPPlotData:
     """Data for a cumulative-failure plot and an intensity plot (the paper's Figure 14).

@@ -13,6 +13,7 @@ from typing import Literal, Sequence
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+from kinrel._core.display import dataframe, field_item, summary
 from kinrel._core.validation import (
     KinrelError,
     as_float_array,
@@ -32,6 +33,8 @@ from kinrel.lifetime.degradation import (
 __all__ = ["CalibrationSchedule", "recalibration_schedule", "ReliabilityForecast", "forecast_reliability"]
 
 
+@summary(field_item(lambda s: s.times.size, "calibrations"), field_item(lambda s: float(s.times[0]) if s.times.size else None, "first_h"),
+         field_item("r_min", "r_min", fmt="prob"), field_item("horizon", "horizon_h"), "reset")
 @dataclass(frozen=True)
 class CalibrationSchedule:
     """Calibrations that keep R(t) >= r_min up to a horizon.
@@ -55,6 +58,11 @@ class CalibrationSchedule:
     gamma: float
     horizon: float
     reset: str
+
+    def to_dataframe(self):
+        """One row per calibration (needs pandas): ``calibration`` (1, 2, ...), ``time_h``, ``interval_h``, ``r_after``."""
+        return dataframe({"calibration": np.arange(1, self.times.size + 1), "time_h": self.times,
+                          "interval_h": self.intervals, "r_after": self.r_after}, "CalibrationSchedule")
 
 
 def recalibration_schedule(
@@ -121,6 +129,9 @@ def recalibration_schedule(
                                r_min, model.gamma, horizon, model.reset)
 
 
+@summary("method", field_item(lambda f: f.times.size, "times"),
+         field_item(lambda f: (float(f.times[0]), float(f.times[-1])) if f.times.size else None, "span_h"),
+         field_item(lambda f: float(np.min(f.reliability)) if f.reliability.size else None, "R_min", fmt="prob"), "confidence")
 @dataclass(frozen=True)
 class ReliabilityForecast:
     """R(t) with a forecast interval from the uncertainty of β.
@@ -138,6 +149,11 @@ class ReliabilityForecast:
     upper: np.ndarray
     confidence: float
     method: str
+
+    def to_dataframe(self):
+        """One row per time (needs pandas): ``time_h``, ``reliability``, ``lower``, ``upper`` (the band at ``confidence``)."""
+        return dataframe({"time_h": self.times, "reliability": self.reliability, "lower": self.lower,
+                          "upper": self.upper}, "ReliabilityForecast")
 
 
 def _forecast_delta(model, reliability, t, cals, gain_se, zq, n_boot, rng, vec):

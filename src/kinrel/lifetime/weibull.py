@@ -14,6 +14,7 @@ from typing import Literal
 import numpy as np
 from scipy import optimize, special, stats
 
+from kinrel._core.display import estimate, field_item, parameter_frame, summary
 from kinrel._core.validation import KinrelError, as_float_array, check_choice, check_probability
 from kinrel.lifetime._records import settle_record
 
@@ -109,6 +110,8 @@ def _lr_bound(profile, x_hat, target, side, what):
     return math.inf if side > 0 else 0.0
 
 
+@summary(estimate("shape", "shape", ci="shape_ci", level="confidence", fmt="g"), estimate("scale_h", "scale", ci="scale_ci", fmt="g"),
+         "n_failures", "n_censored")
 @dataclass(frozen=True)
 class WeibullFit:
     """Two-parameter Weibull fitted by maximum likelihood.
@@ -151,6 +154,16 @@ class WeibullFit:
                       intervals=("shape_ci", "scale_ci", "shape_ci_lr", "scale_ci_lr"))
         check_probability(self.confidence, "confidence")
         object.__setattr__(self, "cov", as_float_array(self.cov, "cov", tail=(2, 2)))
+
+    def to_dataframe(self):
+        """The two parameters as a ``pandas.DataFrame`` (needs pandas): ``parameter`` (``shape``,
+        ``scale``), ``unit`` (``""``, ``"h"``), ``estimate``, ``std_error`` (from ``cov``),
+        ``ci_low``/``ci_high`` (Fisher, at ``confidence``), ``ci_low_lr``/``ci_high_lr`` (likelihood ratio)."""
+        return parameter_frame("WeibullFit", ("shape", "scale"), (self.shape, self.scale), units=("", "h"),
+                               std_error=np.sqrt(np.diag(self.cov)), ci_low=(self.shape_ci[0], self.scale_ci[0]),
+                               ci_high=(self.shape_ci[1], self.scale_ci[1]),
+                               extra={"ci_low_lr": [self.shape_ci_lr[0], self.scale_ci_lr[0]],
+                                      "ci_high_lr": [self.shape_ci_lr[1], self.scale_ci_lr[1]]})
 
     def cdf(self, t):
         """Probability of failure by t; same shape as t."""
@@ -313,6 +326,7 @@ def _exact_median_rank(adj, n):
 _RANK_METHODS = {"bernard": _bernard, "exact": _exact_median_rank}
 
 
+@summary(field_item(lambda d: d.times.size, "points"), "line_shape", "line_scale")
 @dataclass(frozen=True)
 class ProbabilityPlotData:
     """Weibull probability-plot coordinates.

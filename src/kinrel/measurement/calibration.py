@@ -19,6 +19,7 @@ from typing import Callable, Literal, Sequence
 
 import numpy as np
 
+from kinrel._core.display import field_item, parameter_frame, quantity, summary
 from kinrel._core.validation import KinrelError, KinrelWarning, as_float_array, check_choice
 from kinrel.geometry.kinematics import fk as forward_kinematics
 from kinrel.geometry.kinematics import parameter_jacobian
@@ -32,6 +33,8 @@ from kinrel.uncertainty.errormodel import is_angle
 __all__ = ["CalibrationResult", "solve_offsets", "calibrate", "RobotCalibration", "calibrate_robot"]
 
 
+@summary(field_item(lambda c: len(c.names), "parameters"), "rank", "rms_before", "rms_after",
+         quantity("position_rms_after", "position_rms_after", "mm", fmt=".4g"), "iterations", "converged")
 @dataclass(frozen=True)
 class CalibrationResult:
     """Mean parameter offsets estimated by (damped, iterated) Gauss–Newton least squares.
@@ -90,6 +93,13 @@ class CalibrationResult:
         object.__setattr__(self, "identifiable", ident)
         check_choice(self.handling, "handling", _HANDLING)
         object.__setattr__(self, "unidentifiable", tuple(tuple(g) for g in self.unidentifiable))
+
+    def to_dataframe(self):
+        """One row per parameter as a ``pandas.DataFrame`` (needs pandas), in the parameters' own
+        units: ``parameter``, ``unit`` (empty), ``estimate`` (the offset), ``std_error``,
+        ``ci_low``/``ci_high`` (NaN), ``value`` (``p0 + offset``), ``identifiable``."""
+        return parameter_frame("CalibrationResult", self.names, self.offsets, std_error=self.std_errors,
+                               extra={"value": self.parameters, "identifiable": self.identifiable})
 
     def summary(self) -> str:
         """A short text summary."""
@@ -368,6 +378,9 @@ def calibrate(
     return _finalise(names, p0, p, r0, r, J, it, conv, handling, rcond, extra)
 
 
+@summary(field_item("model.name", "robot"), "kind", field_item(lambda c: len(c.names), "parameters"),
+         quantity("position_rms", lambda c: (c.position_rms_before, c.position_rms_after), "mm", fmt=".4g"),
+         quantity("position_max", lambda c: (c.position_max_before, c.position_max_after), "mm", fmt=".4g"))
 @dataclass(frozen=True, eq=False)
 class RobotCalibration:
     """Kinematic calibration of a robot: parameter offsets from measured poses.
@@ -453,6 +466,15 @@ class RobotCalibration:
             out["orientation_rms_before"] = self.orientation_rms_before * an
             out["orientation_rms_after"] = self.orientation_rms_after * an
         return out
+
+    def to_dataframe(self):
+        """One row per parameter as a ``pandas.DataFrame`` (needs pandas): ``parameter``, ``unit``
+        (mm or deg), ``estimate`` (the offset), ``std_error``, ``ci_low``/``ci_high`` (NaN),
+        ``identifiable``."""
+        r = self.result
+        return parameter_frame("RobotCalibration", self.names, r.offsets, std_error=r.std_errors,
+                               units=["rad" if is_angle(n) else "m" for n in self.names],
+                               extra={"identifiable": r.identifiable})
 
     def summary(self, length_unit: str = "mm", angle_unit: str = "deg") -> str:
         ls, an = _output_scales(length_unit, angle_unit)

@@ -31,6 +31,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, quantity, summary, vector_columns
 from kinrel._core.units import LENGTH_UNITS
 from kinrel._core.validation import KinrelError, as_float_array, check_choice, check_positive, check_probability
 from kinrel.measurement._common import _output_scales, _readonly, _tuple_of
@@ -60,6 +61,7 @@ __all__ = [
 ]
 
 
+@summary("block", "rms_error", "mean_divergence", quantity("major_axis_angle", "major_axis_angle", "deg", fmt=".3g"))
 @dataclass(frozen=True)
 class PrincipalComparison:
     """Model vs measured principal axes of one block (position or orientation).
@@ -107,6 +109,7 @@ class PrincipalComparison:
         return float(np.mean(np.abs(self.divergence)))
 
 
+@summary("n", "verdict", "first_order_ok", "trace_rel_diff", field_item("covariance_test.p_value", "covariance_p"))
 @dataclass(frozen=True)
 class ModelComparison:
     """Measured samples vs a first-order model covariance (see :func:`compare_model`)."""
@@ -261,6 +264,7 @@ def compare_model(
     return ModelComparison(n, mean, S, M, var_rel, tr_rel, principal, normal, ctest, ok, verdict, tuple(reasons))
 
 
+@summary("name", "n", "frame", "verdict", "first_order_ok", "trace_rel_diff", "p_value")
 @dataclass(frozen=True)
 class ConfigurationComparison:
     """Measured scatter vs the first-order model at one configuration.
@@ -395,6 +399,8 @@ class ConfigurationComparison:
         return out
 
 
+@summary("robot", field_item(lambda c: len(c.configurations), "configurations"), "first_order_ok",
+         field_item(lambda c: tuple(x.verdict for x in c.configurations), "verdicts"))
 @dataclass(frozen=True)
 class RobotModelComparison:
     """Model vs measured at one or more configurations (the paper's Table 11, per row)."""
@@ -426,6 +432,24 @@ class RobotModelComparison:
         return {"units": {"length": length_unit, "angle": angle_unit}, "robot": self.robot,
                 "first_order_ok": self.first_order_ok,
                 "configurations": [c.to_dict(length_unit, angle_unit) for c in self.configurations]}
+
+    def to_dataframe(self):
+        """One row per configuration as a ``pandas.DataFrame`` (needs pandas): ``name``, ``n``,
+        ``frame``, ``trace_rel_diff``, ``mean_variance_diff`` (NaN where not registered),
+        ``mean_divergence``, ``major_axis_angle_deg``, ``rms_error_mm``, ``mardia_p`` (the smaller
+        of the two Mardia p-values), ``p_value``, ``first_order_ok``, ``verdict``."""
+        cs = self.configurations
+        f = lambda v: np.nan if v is None else float(v)  # noqa: E731
+        cols = {"name": [c.name for c in cs], "n": np.array([c.n for c in cs]), "frame": [c.frame for c in cs],
+                "trace_rel_diff": np.array([c.trace_rel_diff for c in cs]),
+                "mean_variance_diff": np.array([f(c.mean_variance_diff) for c in cs]),
+                "mean_divergence": np.array([c.mean_divergence for c in cs]),
+                **vector_columns(np.array([[f(c.major_axis_angle)] for c in cs]).reshape(-1, 1), ["major_axis_angle"], "deg"),
+                **vector_columns(np.array([[c.rms_error] for c in cs]).reshape(-1, 1), ["rms_error"], "mm"),
+                "mardia_p": np.array([min(c.normality.mardia_skewness_p, c.normality.mardia_kurtosis_p) for c in cs]),
+                "p_value": np.array([c.p_value for c in cs]), "first_order_ok": [c.first_order_ok for c in cs],
+                "verdict": [c.verdict for c in cs]}
+        return dataframe(cols, "RobotModelComparison")
 
     def table(self, length_unit: str = "mm") -> str:
         """Plain text: one row per configuration (position block; Table 11 columns)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from kinrel._core.display import dataframe, field_item, parameter_frame, summary
 from kinrel._core.units import ANGLE_UNITS, LENGTH_UNITS
 from kinrel._core.validation import KinrelError, as_float_array, check_choice
 from kinrel.geometry.model import RobotModel
@@ -23,6 +24,8 @@ from kinrel.uncertainty.errormodel import ErrorModel, is_angle
 __all__ = ["ErrorModelFit", "CrossValidation", "RobotErrorFit"]
 
 
+@summary(field_item(lambda f: len(f.names), "parameters"), "method", "uncertainty", "rank", "deviance", "deviance_df", "deviance_p",
+         "converged")
 @dataclass(frozen=True)
 class ErrorModelFit:
     """Parameter variances (and chosen covariances) fitted to measured pose covariances.
@@ -109,6 +112,15 @@ class ErrorModelFit:
             return float("nan")
         return float(stats.chi2.sf(self.deviance, self.deviance_df))
 
+    def to_dataframe(self):
+        """One row per parameter as a ``pandas.DataFrame`` (needs pandas): ``parameter``, ``unit``
+        (``units`` with m shown as mm and rad as deg), ``estimate`` (sigma), ``std_error`` (NaN:
+        the fit gives the variance's, ``variance_se``), ``ci_low``/``ci_high`` (the sigma
+        interval at ``level``), ``variance_se`` (SI), ``identifiable``."""
+        return parameter_frame("ErrorModelFit", self.names, self.sigmas, units=self.units,
+                               ci_low=self.sigma_intervals[:, 0], ci_high=self.sigma_intervals[:, 1],
+                               extra={"variance_se": self.variance_se, "identifiable": self.identifiable})
+
     def to_toml(self) -> str:
         """The fit as a TOML error block.
 
@@ -138,6 +150,7 @@ class ErrorModelFit:
         return "\n".join(lines) + "\n"
 
 
+@summary(field_item(lambda c: c.deviance.size, "configurations"), "mean_deviance", "expected_deviance", "rms_trace_error")
 @dataclass(frozen=True)
 class CrossValidation:
     """K-fold / leave-one-configuration-out cross-validation of an error-model fit.
@@ -168,6 +181,11 @@ class CrossValidation:
             object.__setattr__(self, f, _readonly(as_float_array(getattr(self, f), f, ndim_min=1, finite=False)))
         object.__setattr__(self, "expected_deviance", float(self.expected_deviance))
 
+    def to_dataframe(self):
+        """One row per configuration (needs pandas): ``configuration``, ``fold``, ``deviance``, ``trace_rel_error``."""
+        return dataframe({"configuration": np.arange(self.folds.size), "fold": self.folds, "deviance": self.deviance,
+                          "trace_rel_error": self.trace_rel_error}, "CrossValidation")
+
     @property
     def mean_deviance(self) -> float:
         return float(np.mean(self.deviance))
@@ -188,6 +206,8 @@ def _fmt_value(v: float) -> str:
     return s if any(c in s for c in ".en") else s + ".0"
 
 
+@summary("robot", field_item("parameters", "parameters"), "frame", "d", field_item(lambda f: f.configurations.shape[0], "configurations"),
+         field_item("fit.deviance_p", "deviance_p"), field_item(lambda f: len(f.unidentifiable) or None, "unidentifiable"))
 @dataclass(frozen=True)
 class RobotErrorFit:
     """An error model fitted to repeated measurements of a robot at several configurations.
@@ -233,6 +253,17 @@ class RobotErrorFit:
             return self.fit.names.index(name)
         except ValueError:
             raise KinrelError(f"parameter: expected one of {', '.join(self.fit.names)}; got {name!r}") from None
+
+    def to_dataframe(self):
+        """One row per fitted term (robot parameters, then noise terms) as a ``pandas.DataFrame``
+        (needs pandas): ``parameter``, ``unit`` (mm or deg), ``estimate`` (sigma), ``std_error``
+        (NaN), ``ci_low``/``ci_high`` (the interval at ``fit.level``), ``kind`` (``"robot"`` or
+        ``"noise"``), ``identifiable``."""
+        f = self.fit
+        return parameter_frame("RobotErrorFit", f.names, f.sigmas, units=f.units,
+                               ci_low=f.sigma_intervals[:, 0], ci_high=f.sigma_intervals[:, 1],
+                               extra={"kind": ["noise" if n in self.noise_names else "robot" for n in f.names],
+                                      "identifiable": f.identifiable})
 
     @property
     def sigmas(self) -> dict[str, float]:

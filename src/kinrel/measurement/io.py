@@ -22,6 +22,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
+from kinrel._core.display import field_item, quantity, summary
 from kinrel._core.units import ANGLE_UNITS
 from kinrel._core.validation import KinrelError, KinrelWarning, as_float_array, check_choice
 from kinrel.geometry.rotations import make_transform, matrix_to_wpr, wpr_to_matrix
@@ -193,6 +194,8 @@ def _joint_columns(names) -> list[str]:
 # Measured and commanded poses
 # --------------------------------------------------------------------------------------
 
+@summary("pose_id", field_item("positions", "positions_m"), "orientation_source",
+         field_item(lambda p: len(p.reflector_ids) or None, "reflectors"))
 @dataclass(frozen=True)
 class PoseMeasurements:
     """The measured cycles of one pose, SI units.
@@ -257,6 +260,7 @@ class PoseMeasurements:
         return int(self.positions.shape[0])
 
 
+@summary(field_item(lambda m: len(m.poses), "poses"), field_item(lambda m: sum(p.positions.shape[0] for p in m.poses), "rows"), "source")
 @dataclass(frozen=True)
 class MeasurementSet:
     """All poses of one measurement file, in order of first appearance."""
@@ -283,6 +287,8 @@ class MeasurementSet:
         raise KinrelError(f"pose_id: expected one of {', '.join(self.pose_ids)}; got {pose_id!r}")
 
 
+@summary("pose_id", quantity("position", "position", "mm", fmt=".6g"), field_item(lambda c: c.orientation is not None, "orientation"),
+         field_item(lambda c: c.joints is not None, "joints"))
 @dataclass(frozen=True)
 class CommandedPose:
     """A commanded (programmed) pose, SI units.
@@ -490,6 +496,8 @@ def read_commanded(
 # Joint angles with measured tool points (calibration data)
 # --------------------------------------------------------------------------------------
 
+@summary(field_item(lambda d: d.q.shape[0], "poses"), field_item(lambda d: d.q.shape[-1], "joints"),
+         field_item(lambda d: d.orientations is not None, "orientations"), "source")
 @dataclass(frozen=True)
 class JointPoseData:
     """Joint angles with the measured tool point (and orientation) of each row, SI units.

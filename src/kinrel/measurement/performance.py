@@ -15,6 +15,7 @@ from typing import Literal, Mapping
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, quantity, summary, vector_columns
 from kinrel._core.validation import KinrelError, as_float_array, check_choice, check_positive
 from kinrel.geometry.rotations import make_transform
 from kinrel.measurement._common import _output_scales, _readonly, _tuple_of
@@ -44,6 +45,8 @@ def _circular_mean(angles: np.ndarray, axis: int = 0) -> np.ndarray:
     return _wrap(np.expand_dims(ref, axis) + np.mean(_wrap(angles - np.expand_dims(ref, axis)), axis=axis, keepdims=True)).squeeze(axis)
 
 
+@summary("n", quantity("RP", "rp", "mm", fmt=".4g"), quantity("l_mean", "l_mean", "mm", fmt=".4g"), quantity("S_l", "s_l", "mm", fmt=".4g"),
+         quantity("RP_abc", "rp_orientation", "deg", fmt=".3g"))
 @dataclass(frozen=True)
 class PoseRepeatability:
     """ISO 9283 pose repeatability of one measuring point (SI units).
@@ -88,6 +91,8 @@ class PoseRepeatability:
                 object.__setattr__(self, f, _readonly(as_float_array(v, f, tail=(3,))))
 
 
+@summary(quantity("AP", "ap", "mm", fmt=".4g"), quantity("AP_xyz", "ap_xyz", "mm", fmt=".4g"),
+         quantity("AP_abc", "ap_orientation", "deg", fmt=".3g"))
 @dataclass(frozen=True)
 class PoseAccuracy:
     """ISO 9283 pose accuracy (SI units).
@@ -200,6 +205,8 @@ def pose_accuracy(positions, commanded_position, orientations=None, commanded_or
     return PoseAccuracy(float(np.linalg.norm(d)), d, apo)
 
 
+@summary("pose_id", "n", quantity("RP", "repeatability.rp", "mm", fmt=".4g"), quantity("AP", "accuracy.ap", "mm", fmt=".4g"),
+         "orientation_source", field_item(lambda p: len(p.measuring_points) or None, "measuring_points"))
 @dataclass(frozen=True)
 class ISO9283Pose:
     """ISO 9283 figures of one pose: tool point and (with reflectors) each measuring point."""
@@ -228,6 +235,8 @@ def _fmt(v: float | None, scale: float, width: int = 9, prec: int = 4) -> str:
     return f"{'-':>{width}}" if v is None else f"{v * scale:>{width}.{prec}f}"
 
 
+@summary(field_item(lambda r: len(r.poses), "poses"), quantity("RP_max", "rp_max", "mm", fmt=".4g"),
+         quantity("AP_max", "ap_max", "mm", fmt=".4g"), "source")
 @dataclass(frozen=True)
 class ISO9283Report:
     """ISO 9283 pose accuracy and repeatability of every pose of a measurement set."""
@@ -288,6 +297,27 @@ class ISO9283Report:
         }
         return {"units": {"length": length_unit, "angle": angle_unit}, "source": self.source,
                 "poses": out_poses, "tool_point": tool}
+
+    def to_dataframe(self):
+        """One row per pose (tool point; measuring points are in ``poses[k].measuring_points``) as a
+        ``pandas.DataFrame`` (needs pandas): ``pose_id``, ``n``, ``rp_mm`` (RP_l), ``l_mean_mm``,
+        ``s_l_mm``, the barycentre ``x_mm``, ``y_mm``, ``z_mm``, ``ap_mm`` (AP_P), ``ap_x_mm`` ...,
+        ``rp_a_deg`` ... (± RP of the angles), ``ap_a_deg`` ..., ``orientation_source``; NaN where
+        a figure is not available (no commanded pose, no orientation)."""
+        nan3 = np.full(3, np.nan)
+        reps = [p.repeatability for p in self.poses]
+        accs = [p.accuracy for p in self.poses]
+        cols = {"pose_id": [p.pose_id for p in self.poses], "n": np.array([r.n for r in reps]),
+                **vector_columns(np.array([[r.rp, r.l_mean, r.s_l] for r in reps]), ["rp", "l_mean", "s_l"], "mm"),
+                **vector_columns(np.array([r.barycentre for r in reps]), ["x", "y", "z"], "mm"),
+                **vector_columns(np.array([[np.nan] if a is None else [a.ap] for a in accs]), ["ap"], "mm"),
+                **vector_columns(np.array([nan3 if a is None else a.ap_xyz for a in accs]), ["ap_x", "ap_y", "ap_z"], "mm"),
+                **vector_columns(np.array([nan3 if r.rp_orientation is None else r.rp_orientation for r in reps]),
+                                 ["rp_a", "rp_b", "rp_c"], "deg"),
+                **vector_columns(np.array([nan3 if a is None or a.ap_orientation is None else a.ap_orientation
+                                           for a in accs]), ["ap_a", "ap_b", "ap_c"], "deg"),
+                "orientation_source": [p.orientation_source for p in self.poses]}
+        return dataframe(cols, "ISO9283Report")
 
     def table(self, length_unit: str = "mm", angle_unit: str = "deg") -> str:
         """A plain-text report table (one row per pose, tool point; measuring points below)."""

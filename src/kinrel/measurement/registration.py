@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinrel._core.display import field_item, quantity, summary
 from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.rotations import make_transform, matrix_to_rotvec, matrix_to_wpr, wpr_to_matrix
 from kinrel.measurement._common import _readonly
@@ -93,6 +94,7 @@ def _blockdiag_rot(R: np.ndarray, d: int) -> np.ndarray:
     return B
 
 
+@summary(quantity("rms", "rms", "mm", fmt=".4g"), field_item(lambda r: r.residuals.shape[0], "points"))
 @dataclass(frozen=True)
 class Registration:
     """Rigid transform from a measurement frame to World, fitted to corresponding points.

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from kinrel._core.display import field_item, summary
 from kinrel._core.validation import as_float_array
 from kinrel.measurement._common import _readonly
 
@@ -67,6 +68,7 @@ def _blocks(d: int):
     return (("all", slice(0, d)),)
 
 
+@summary(field_item(lambda t: float(np.min(t.shapiro_p)), "shapiro_p_min"), "mardia_skewness_p", "mardia_kurtosis_p")
 @dataclass(frozen=True)
 class NormalityTests:
     """Univariate and multivariate normality tests of the samples.
@@ -99,6 +101,7 @@ class NormalityTests:
             object.__setattr__(self, f, float(getattr(self, f)))
 
 
+@summary()
 @dataclass(frozen=True)
 class CovarianceTest:
     """Likelihood-ratio test of ``Σ = Σ_model`` (mean unknown), Bartlett-corrected.
@@ -118,6 +121,7 @@ class CovarianceTest:
 
 
 
+@summary()
 @dataclass(frozen=True)
 class EigenvalueTest:
     """Rotation-invariant test of the principal variances against the model.

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from kinrel._core.display import dataframe, estimate, field_item, quantity, summary
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError
 from kinrel.uncertainty.errormodel import ErrorModel
@@ -23,6 +24,7 @@ from kinrel.uncertainty.propagation import PoseDistribution, propagate
 __all__ = ["Problem", "ReliabilityResult"]
 
 
+@summary("name", field_item(lambda p: p.errors.model.name, "robot"), "q", field_item(lambda p: type(p.domain).__name__, "domain"))
 @dataclass(frozen=True, eq=False)
 class Problem:
     """Reliability problem R = P(pose deviation at ``q`` in ``domain``).
@@ -65,6 +67,8 @@ class Problem:
         return self.first_order.pose
 
 
+@summary("method", estimate("R", "reliability", ci="ci", level="confidence"), field_item("samples", "n"),
+         quantity(None, "elapsed_s", "ms", fmt=".3g"), "target", field_item(lambda r: len(r.warnings) or None, "warnings"))
 @dataclass(frozen=True, eq=False)
 class ReliabilityResult:
     """Outcome of one estimator on one problem.
@@ -130,6 +134,13 @@ class ReliabilityResult:
     @property
     def half_width(self) -> float | None:
         return None if self.ci is None else 0.5 * (self.ci[1] - self.ci[0])
+
+    def to_dataframe(self):
+        """The convergence history, one row per checkpoint (needs pandas): ``samples``,
+        ``reliability``, ``ci_low``, ``ci_high`` (empty for a result without history)."""
+        h = np.asarray(self.history, dtype=float).reshape(-1, 4)
+        return dataframe({"samples": h[:, 0].astype(np.int64), "reliability": h[:, 1], "ci_low": h[:, 2],
+                          "ci_high": h[:, 3]}, "ReliabilityResult")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready record (SI)."""

@@ -20,6 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, summary
 from kinrel._core.validation import KinrelError, check_choice, check_nonnegative, check_positive, check_probability
 from kinrel.lifetime import (
     PAPER_DEGRADATION,
@@ -40,6 +41,8 @@ __all__ = ["DegradationSpec", "TargetForecast", "StudyForecast", "degradation_sp
 _PRESETS = {"paper": PAPER_DEGRADATION}
 
 
+@summary("shape", field_item("scale", "scale_h"), "gain", "gain_se", "gamma", "reset", field_item("r_min", "r_min", fmt="prob"),
+         field_item("horizon", "horizon_h"))
 @dataclass(frozen=True)
 class DegradationSpec:
     """The degradation settings of a study (hours, dimensionless gain)."""
@@ -112,6 +115,8 @@ def degradation_spec(study) -> DegradationSpec:
     )
 
 
+@summary("target", field_item("r0", "R0", fmt="prob"), field_item("crossing", "below_r_min_at_h"),
+         field_item(lambda f: f.schedule_times.size, "calibrations"), field_item(lambda f: f.times.size, "times"))
 @dataclass(frozen=True, eq=False)
 class TargetForecast:
     """R(t) of one target: curve with a forecast interval, threshold crossing, schedule."""
@@ -125,6 +130,11 @@ class TargetForecast:
     crossing: float | None
     schedule_times: np.ndarray
     schedule_intervals: np.ndarray
+
+    def to_dataframe(self):
+        """One row per time (needs pandas): ``target``, ``time_h``, ``reliability``, ``lower``, ``upper``."""
+        return dataframe({"target": [self.target] * self.times.size, "time_h": self.times,
+                          "reliability": self.reliability, "lower": self.lower, "upper": self.upper}, "TargetForecast")
 
     def to_dict(self) -> dict:
         return {
@@ -140,10 +150,19 @@ class TargetForecast:
         }
 
 
+@summary(field_item(lambda s: tuple(t.target for t in s.targets), "targets"), field_item("spec.gain", "gain"),
+         field_item("spec.r_min", "r_min", fmt="prob"), field_item("spec.horizon", "horizon_h"))
 @dataclass(frozen=True, eq=False)
 class StudyForecast:
     spec: DegradationSpec
     targets: tuple[TargetForecast, ...]
+
+    def to_dataframe(self):
+        """Every target's R(t), stacked (long format; needs pandas): ``target``, ``time_h``,
+        ``reliability``, ``lower``, ``upper``."""
+        cat = lambda name: np.concatenate([getattr(t, name) for t in self.targets]) if self.targets else []  # noqa: E731
+        return dataframe({"target": [t.target for t in self.targets for _ in range(t.times.size)], "time_h": cat("times"),
+                          "reliability": cat("reliability"), "lower": cat("lower"), "upper": cat("upper")}, "StudyForecast")
 
     def to_dict(self) -> dict:
         s = self.spec

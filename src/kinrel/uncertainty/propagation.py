@@ -21,6 +21,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from kinrel._core.display import field_item, quantity, summary
 from kinrel.geometry.kinematics import fk_checked, jacobians_checked
 from kinrel.geometry.rotations import matrix_to_wpr, wpr_rate_matrix
 from kinrel.uncertainty.errormodel import ErrorModel
@@ -28,6 +29,8 @@ from kinrel.uncertainty.errormodel import ErrorModel
 __all__ = ["PoseDistribution", "propagate", "propagate_checked", "absolute_wpr_covariance"]
 
 
+@summary(quantity("position_sigma", "position_sigma", "mm", fmt=".4g"),
+         quantity("orientation_sigma", "orientation_sigma", "deg", fmt=".4g"), field_item(lambda d: len(d.names), "parameters"))
 @dataclass(frozen=True, eq=False)
 class PoseDistribution:
     """First-order Gaussian model of the tool-pose deviation at one or more configurations.

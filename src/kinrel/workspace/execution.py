@@ -34,6 +34,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from kinrel._core.display import field_item, quantity, summary
 from kinrel._core.validation import KinrelError
 
 __all__ = ["Execution", "check_execution", "run_chunks", "ChunkRun", "RunInterrupted", "stored_spec", "chunk_bounds", "open_client"]
@@ -158,6 +159,8 @@ def check_execution(execution) -> Execution:
     return execution
 
 
+@summary("n_chunks", field_item(lambda c: len(c.computed), "computed"), field_item(lambda c: len(c.loaded), "loaded"), "where",
+         quantity(None, "elapsed_s", "s", fmt=".3g"), "out")
 @dataclass(frozen=True, eq=False)
 class ChunkRun:
     """Outcome of :func:`run_chunks`.

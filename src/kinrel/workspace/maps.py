@@ -47,6 +47,7 @@ from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, summary, vector_columns
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.kinematics import fk
@@ -75,6 +76,9 @@ __all__ = ["ReliabilityMap", "joint_map", "plane_map"]
 
 
 # ==================================================================== the map container
+@summary("kind", "method", field_item(lambda m: " x ".join(m.axis_names), "axes"), field_item("reliability", "grid"),
+         field_item(lambda m: int(m.reachable.sum()), "reachable"),
+         field_item(lambda m: (np.nanmin(m.reliability), np.nanmax(m.reliability)) if m.reachable.any() else None, "R_range", fmt="prob"))
 @dataclass(frozen=True, eq=False)
 class ReliabilityMap:
     """A reliability map over a 2-D grid (arrays of shape (n0, n1), C order).
@@ -278,6 +282,37 @@ class ReliabilityMap:
                     row += [] if self.angle is None else [g(self.angle[i, j])]
                     row += [g(v) for v in self.q[i, j]] + [g(v) for v in self.position[i, j]]
                     w.writerow(row)
+
+    def to_dataframe(self):
+        """One row per cell (C order) as a ``pandas.DataFrame``, in user units (needs pandas).
+
+        Columns: ``i``, ``j``, the grid coordinates ``{axis}_deg`` (joint maps) or
+        ``{axis}_mm`` (plane maps), ``reachable``, ``reliability``, ``half_width`` and the
+        interval ``ci_low``/``ci_high`` = R -/+ half-width clipped to [0, 1], ``failure_probability``,
+        ``samples``, ``analytic``, ``position_reliability``, ``orientation_reliability``,
+        ``limiting`` (name; None where unreachable), ``condition_number``, ``branch`` (label or
+        None), ``angle_deg`` (free tool axis only), ``q1_deg`` ... and the tool position
+        ``x_mm``, ``y_mm``, ``z_mm``. NaN where unreachable.
+        """
+        unit = "deg" if self.kind == "joints" else "mm"
+        g0, g1 = np.meshgrid(self.axes[0], self.axes[1], indexing="ij")
+        i, j = np.indices(self.shape)
+        r, hw = self.reliability.ravel(), self.half_width.ravel()
+        lim, br = self.limiting.ravel(), self.branch.ravel()
+        cols = {"i": i.ravel(), "j": j.ravel(), **vector_columns(np.stack([g0, g1], -1), self.axis_names, unit),
+                "reachable": self.reachable.ravel(), "reliability": r, "half_width": hw,
+                "ci_low": np.clip(r - hw, 0.0, 1.0), "ci_high": np.clip(r + hw, 0.0, 1.0),
+                "failure_probability": self.failure_probability.ravel(), "samples": self.samples.ravel(),
+                "analytic": self.analytic.ravel(), "position_reliability": self.position_reliability.ravel(),
+                "orientation_reliability": self.orientation_reliability.ravel(),
+                "limiting": [LIMITING[k] if k >= 0 else None for k in lim.tolist()],
+                "condition_number": self.condition_number.ravel(),
+                "branch": [self.branch_labels[b] if b >= 0 and self.branch_labels else None for b in br.tolist()]}
+        if self.angle is not None:
+            cols.update(vector_columns(self.angle[..., None], ["angle"], "deg"))
+        cols.update(vector_columns(self.q, [f"q{k + 1}" for k in range(self.q.shape[-1])], "deg"))
+        cols.update(vector_columns(self.position, ["x", "y", "z"], "mm"))
+        return dataframe(cols, "ReliabilityMap")
 
     def to_npz(self, path) -> None:
         """Every array plus the axes and a JSON header (``np.load(path)``; :meth:`from_npz`)."""

@@ -29,6 +29,7 @@ from typing import Literal
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, quantity, summary, vector_columns
 from kinrel._core.validation import KinrelError, as_float_array, check_choice, check_positive
 from kinrel.geometry.rotations import make_transform, matrix_to_rotvec, rotvec_to_matrix
 from kinrel.uncertainty.errormodel import ErrorModel
@@ -137,6 +138,8 @@ def _turn_variants(model, Q, valid):
     return qu, ok.reshape(K, B * V), np.repeat(np.arange(B), V)
 
 
+@summary(field_item(lambda p: p.q.shape[0], "points"), field_item(lambda p: tuple(sorted(set(p.branch))), "branches"),
+         field_item("min_reliability", "R_min", fmt="prob"), quantity("motion", "motion", "deg", fmt=".4g"))
 @dataclass(frozen=True, eq=False)
 class BranchPath:
     """The IK solution chosen at every path point.
@@ -169,6 +172,16 @@ class BranchPath:
     max_step: float
     candidates: np.ndarray
     angle: np.ndarray | None = None
+
+    def to_dataframe(self):
+        """One row per path point as a ``pandas.DataFrame`` (needs pandas): ``k``, ``branch``,
+        ``reliability`` (first order), ``candidates``, ``angle_deg`` (free tool axis only), ``q1_deg`` ...."""
+        cols = {"k": np.arange(self.q.shape[0]), "branch": list(self.branch), "reliability": self.reliability,
+                "candidates": self.candidates}
+        if self.angle is not None:
+            cols.update(vector_columns(self.angle[:, None], ["angle"], "deg"))
+        cols.update(vector_columns(self.q, [f"q{j + 1}" for j in range(self.q.shape[1])], "deg"))
+        return dataframe(cols, "BranchPath")
 
 
 def choose_branches(errors: ErrorModel, domain, poses, *, max_step: float = math.radians(20.0),

@@ -42,6 +42,7 @@ from typing import Literal
 
 import numpy as np
 
+from kinrel._core.display import field_item, quantity, summary
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, as_float_array, check_choice, check_nonnegative, check_positive
 from kinrel.geometry.kinematics import fk_checked, jacobians_checked, singularity_distances
@@ -266,6 +267,8 @@ def _seeds(task: _Task, count: int, rng: np.random.Generator) -> np.ndarray:
 
 
 # =========================================================================== tracing
+@summary(field_item(lambda s: s.q.shape[0], "points"), "closed", "ends", quantity("step", "step", "deg", fmt=".3g"),
+         quantity("length", lambda s: float(s.arc[-1]) if s.arc.size else None, "deg", fmt=".4g"))
 @dataclass(frozen=True, eq=False)
 class SelfMotion:
     """A traced one-dimensional family of configurations reaching one task, in order along it.
@@ -435,6 +438,8 @@ def _on_task(task: _Task, q0, angle0, name: str, *, margin: bool = True) -> np.n
 
 
 # =========================================================================== search
+@summary("component", field_item("reliability", "R", fmt="prob"), quantity("q", "q", "deg", fmt=".4g"),
+         quantity("angle", "angle", "deg", fmt=".4g"), "sigma_min")
 @dataclass(frozen=True, eq=False)
 class RedundancyOptimum:
     """The most reliable configuration found on one component of the family.
@@ -463,6 +468,9 @@ class RedundancyOptimum:
         return jsonable({k: getattr(self, k) for k in ("component", "q", "angle", "reliability", "sigma_min")})
 
 
+@summary(field_item(lambda s: s.optima[0].reliability if s.optima else None, "R_best", fmt="prob"),
+         field_item("default_reliability", "R_default", fmt="prob"), "gain", field_item(lambda s: len(s.optima), "optima"), "dimension",
+         "evaluations")
 @dataclass(frozen=True, eq=False)
 class RedundancySearch:
     """The result of :func:`optimise_redundancy`.

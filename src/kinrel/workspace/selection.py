@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinrel._core.display import dataframe, estimate, field_item, format_value, html_table, quantity, summary, vector_columns
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, KinrelWarning, as_float_array
 from kinrel.geometry.model import RobotModel
@@ -81,6 +82,8 @@ def ik_candidates(model: RobotModel, poses, *, tol: float = 1e-9):
 
 
 # ============================================================ free rotation about the tool axis
+@summary(field_item(lambda c: c.reliability.shape[0], "poses"), field_item("labels", "branches"),
+         field_item(lambda c: c.grid.size, "grid_angles"))
 @dataclass(frozen=True, eq=False)
 class FreeAxisChoice:
     """The most reliable rotation about the tool z axis of many poses, per IK branch.
@@ -264,6 +267,8 @@ def _golden_angles(errors, domain, T, cols, labels, lo_a, hi_a, r_best, q_best, 
 
 
 # ================================================================ the most reliable branch
+@summary("branch", estimate("R", "reliability", half_width="half_width"), "limiting", quantity("q", "q", "deg", fmt=".4g"),
+         quantity("angle", "angle", "deg", fmt=".4g"), "method")
 @dataclass(frozen=True, eq=False)
 class BranchReliability:
     """One IK branch of a target pose with its reliability.
@@ -306,6 +311,44 @@ class BranchReliability:
                                                          "position_reliability", "orientation_reliability",
                                                          "limiting", "condition_number", "sigma_min", "elbow",
                                                          "wrist", "shoulder", "method", "angle")})
+
+
+class BranchRanking(list):
+    """The list :func:`rank_branches` returns (most reliable first), with a table view for notebooks.
+
+    A plain ``list`` of :class:`BranchReliability` in every other respect."""
+
+    def __repr__(self) -> str:
+        best = f", best={self[0].branch!r} R={format_value(self[0].reliability, 'prob')}" if self else ""
+        return f"BranchRanking({len(self)} branches{best})"
+
+    def _repr_html_(self) -> str:
+        header = ["rank", "branch", "R", "± half-width", "limiting", "condition number"]
+        body = [[str(k + 1), b.branch, format_value(b.reliability, "prob"), format_value(b.half_width),
+                 b.limiting, format_value(b.condition_number)] for k, b in enumerate(self)]
+        return html_table(f"BranchRanking ({len(self)} branches)", [], header=header, body=body)
+
+    def to_dataframe(self):
+        """One row per branch, most reliable first, as a ``pandas.DataFrame`` (needs pandas).
+
+        Columns: ``rank`` (1 = most reliable), ``branch``, ``reliability``, ``half_width``,
+        ``position_reliability``, ``orientation_reliability``, ``limiting``, ``condition_number``,
+        ``sigma_min``, ``elbow_deg``, ``wrist_deg``, ``shoulder_mm`` (NaN where not defined),
+        ``angle_deg`` (free tool axis; NaN without), ``method``, ``q1_deg`` ....
+        """
+        f = lambda v: np.nan if v is None else float(v)  # noqa: E731
+        n = len(self[0].q) if self else 0
+        cols = {"rank": np.arange(1, len(self) + 1), "branch": [b.branch for b in self]}
+        for k in ("reliability", "half_width", "position_reliability", "orientation_reliability"):
+            cols[k] = np.array([f(getattr(b, k)) for b in self])
+        cols["limiting"] = [b.limiting for b in self]
+        cols["condition_number"] = np.array([b.condition_number for b in self], dtype=float)
+        cols["sigma_min"] = np.array([b.sigma_min for b in self], dtype=float)
+        for k, u in (("elbow", "deg"), ("wrist", "deg"), ("shoulder", "mm"), ("angle", "deg")):
+            cols.update(vector_columns(np.array([[f(getattr(b, k))] for b in self]).reshape(-1, 1), [k], u))
+        cols["method"] = [b.method for b in self]
+        cols.update(vector_columns(np.array([b.q for b in self]).reshape(-1, n), [f"q{j + 1}" for j in range(n)], "deg"))
+        return dataframe(cols, "BranchRanking")
 
 
 def rank_branches(errors: ErrorModel, domain, pose, *, method: str = "analytic", ci_half_width: float = 1e-3,
@@ -398,7 +441,7 @@ def rank_branches(errors: ErrorModel, domain, pose, *, method: str = "analytic",
             limiting=LIMITING[int(ev["limiting"][i])], condition_number=float(ev["condition_number"][i]),
             sigma_min=float(ev["sigma_min"][i]), elbow=_f(ev["elbow"][i]), wrist=_f(ev["wrist"][i]),
             shoulder=_f(ev["shoulder"][i]), method=method, angle=angle_of[i] if angle_of else None))
-    return out
+    return BranchRanking(out)
 
 
 def _branches(model: RobotModel, T: np.ndarray, all_turns: bool) -> tuple[np.ndarray, list[str]]:
@@ -420,6 +463,8 @@ def _f(v):
     return None if not np.isfinite(v) else float(v)
 
 
+@summary(quantity("u", "u", "mm", fmt=".4g"), quantity("v", "v", "mm", fmt=".4g"), quantity("yaw", "yaw", "deg", fmt=".4g"),
+         field_item("min_reliability", "R_min", fmt="prob"), field_item(lambda f: len(f.branches), "tasks"), "evaluations")
 @dataclass(frozen=True, eq=False)
 class FixturePlacement:
     """Best placement of a fixture carrying a set of task poses.

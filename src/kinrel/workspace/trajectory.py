@@ -31,6 +31,7 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 
+from kinrel._core.display import dataframe, estimate, field_item, quantity, summary, vector_columns
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, check_choice, check_probability
 from kinrel.geometry.kinematics import parameter_jacobian
@@ -59,6 +60,8 @@ PER_MOVE = ("conditional", "sampled")
 
 
 # ================================================================ operation probability
+@summary(estimate("R", "reliability", ci="ci", level=0.95), "per_move", "draws",
+         field_item("product_of_marginals", "R_product", fmt="prob"), quantity(None, "elapsed_s", "ms", fmt=".3g"))
 @dataclass(frozen=True, eq=False)
 class OperationReliability:
     """P(every point of the path succeeds), with its interval.
@@ -273,6 +276,11 @@ def _operation(errors: ErrorModel, domain, q: np.ndarray, *, draws: int, per_mov
 
 
 # ================================================================== the whole analysis
+@summary("method", field_item(lambda t: t.reliability.size, "points"),
+         field_item(lambda t: float(t.reliability.min()), "R_min", fmt="prob"),
+         field_item(lambda t: int(np.argmin(t.reliability)), "argmin"),
+         field_item(lambda t: None if t.r_min is None else int(t.below.sum()), "below_r_min"),
+         estimate("R_operation", "operation.reliability", ci="operation.ci", level=0.95))
 @dataclass(frozen=True, eq=False)
 class TrajectoryResult:
     """Reliability along a path.
@@ -349,6 +357,30 @@ class TrajectoryResult:
                 + (["angle_rad"] if self.path.angle is not None else []) + [f"q{j + 1}_rad" for j in range(n)]
                 + ["reliability", "half_width", "samples", "analytic", "position_reliability",
                    "orientation_reliability", "limiting", "condition_number", "below_r_min"])
+
+    def to_dataframe(self):
+        """One row per path point as a ``pandas.DataFrame``, in user units (needs pandas).
+
+        Columns: ``k``, the requested tool position ``x_mm``, ``y_mm``, ``z_mm`` and rotation
+        vector ``rx_deg``, ``ry_deg``, ``rz_deg``, ``branch``, ``angle_deg`` (free tool axis
+        only), ``q1_deg`` ..., ``reliability``, ``half_width``, ``ci_low``/``ci_high`` (R -/+
+        half-width clipped to [0, 1]), ``samples``, ``analytic``, ``position_reliability``,
+        ``orientation_reliability``, ``limiting``, ``condition_number``, ``below_r_min``.
+        """
+        r, hw = self.reliability, self.half_width
+        cols = {"k": np.arange(r.size), **vector_columns(self.poses[:, :3, 3], ["x", "y", "z"], "mm"),
+                **vector_columns(matrix_to_rotvec(self.poses[:, :3, :3]), ["rx", "ry", "rz"], "deg"),
+                "branch": list(self.path.branch)}
+        if self.path.angle is not None:
+            cols.update(vector_columns(self.path.angle[:, None], ["angle"], "deg"))
+        cols.update(vector_columns(self.path.q, [f"q{j + 1}" for j in range(self.path.q.shape[1])], "deg"))
+        cols.update({"reliability": r, "half_width": hw, "ci_low": np.clip(r - hw, 0.0, 1.0),
+                     "ci_high": np.clip(r + hw, 0.0, 1.0), "samples": self.samples, "analytic": self.analytic,
+                     "position_reliability": self.position_reliability,
+                     "orientation_reliability": self.orientation_reliability,
+                     "limiting": [LIMITING[int(v)] for v in self.limiting], "condition_number": self.condition_number,
+                     "below_r_min": self.below})
+        return dataframe(cols, "TrajectoryResult")
 
     def to_csv(self, path) -> None:
         """One row per path point (SI; rotation vector of the tool orientation).

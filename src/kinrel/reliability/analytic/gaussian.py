@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike
 from scipy.special import chdtr
 
 import kinrel.domains as dom
+from kinrel._core.display import estimate, field_item, summary
 from kinrel._core.validation import KinrelError, as_float_array, check_positive
 from kinrel.reliability.analytic.engine import Joint, Moments, engine, marginals, moments
 from kinrel.reliability.analytic.kernels import batch_kernel, embed_one, quad_h2
@@ -119,6 +120,8 @@ def _worst_case(quads: list[Quad], rows: list[Row], mu: np.ndarray, W: np.ndarra
 
 
 # ----------------------------------------------------------------------------- results
+@summary("method", estimate("R", "reliability", half_width="error"), field_item("position_reliability", "R_position", fmt="prob"),
+         field_item("orientation_reliability", "R_orientation", fmt="prob"))
 @dataclass(frozen=True, eq=False)
 class AnalyticResult:
     """Analytic reliability of one pose.
@@ -179,6 +182,7 @@ class AnalyticResult:
         }
 
 
+@summary(field_item("reliability", "R"), field_item(lambda b: float(np.max(b.error)) if b.error.size else None, "max_error"))
 @dataclass(frozen=True, eq=False)
 class BatchResult:
     """Analytic reliabilities of a batch of poses (arrays of the batch shape).
