@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 
 # The entry points a notebook needs, loaded on first use (so ``import kinrel`` stays light).
 _getattr, _dir, _entry_points = attach(__name__, {
+    "kinrel._core.display": ["ProgressBar"],
     "kinrel.geometry.robots": ["get_robot", "robot_names"],
     "kinrel.geometry.model": ["RobotModel"],
     "kinrel.geometry.kinematics": ["fk", "jacobian"],

@@ -25,7 +25,8 @@ Items of a summary:
 Items whose value is None are left out. :func:`dataframe` builds a ``pandas.DataFrame`` for
 the ``to_dataframe`` methods, importing pandas only then (it is an optional dependency: the
 ``notebook`` extra), with a :class:`KinrelError` naming ``pip install pandas`` where it is
-missing.
+missing. :class:`ProgressBar` is the progress bar for the ``progress`` callables (a widget in
+notebooks, text on a terminal: ``tqdm.auto``).
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ from kinrel._core.units import ANGLE_UNITS, LENGTH_UNITS
 from kinrel._core.validation import KinrelError
 
 __all__ = ["summary", "field_item", "quantity", "estimate", "format_value", "html_table", "dataframe", "user_factor",
-           "user_unit", "vector_columns", "parameter_frame", "INLINE"]
+           "user_unit", "vector_columns", "parameter_frame", "ProgressBar", "INLINE"]
 
 #: Arrays and sequences of at most this many scalars are shown inline; longer ones by shape/length.
 INLINE = 7
@@ -314,3 +315,64 @@ def parameter_frame(where: str, names: Sequence[str], estimate: Any, *, units: S
     cols = {"parameter": list(names), "unit": [u for u, _ in shown], "estimate": col(estimate),
             "std_error": col(std_error), "ci_low": col(ci_low), "ci_high": col(ci_high), **(extra or {})}
     return dataframe(cols, where)
+
+
+# ===================================================================== progress
+class ProgressBar:
+    """A progress bar fed by the progress dicts of estimators, maps and reports (``tqdm.auto``:
+    a widget in a notebook, a text bar on stderr elsewhere).
+
+    Use it as the ``progress`` callable, in a ``with`` block (the bar closes at its end)::
+
+        with ProgressBar() as bar:
+            r = estimate(problem, "mc", ci_half_width=1e-4, progress=bar)
+
+    It shows only once a run has lasted ``min_seconds``; ``enabled=False`` silences it.
+    """
+
+    def __init__(self, enabled: bool = True, min_seconds: float = 1.0):
+        self.enabled = enabled
+        self.min_seconds = min_seconds
+        self._bar = None
+        self._t0 = None
+
+    def __enter__(self):
+        import time
+
+        self._t0 = time.perf_counter()
+        return self
+
+    def __call__(self, info: dict) -> None:
+        if not self.enabled:
+            return
+        import time
+
+        if self._t0 is None:
+            self._t0 = time.perf_counter()
+        if self._bar is None:
+            if time.perf_counter() - self._t0 < self.min_seconds:
+                return
+            import sys
+
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=1000, file=sys.stderr, leave=False, bar_format="{l_bar}{bar}| {postfix}")
+        frac = float(info.get("fraction", 0.0))
+        self._bar.n = int(1000 * min(max(frac, 0.0), 1.0))
+        post = []
+        if "samples" in info:
+            post.append(f"N={info['samples']:,}")
+        if info.get("reliability") is not None:
+            post.append(f"R={info['reliability']:.6f}")
+        if info.get("half_width") is not None:
+            post.append(f"±{info['half_width']:.1e}")
+        if "label" in info:
+            self._bar.set_description(str(info["label"]))
+        self._bar.set_postfix_str(" ".join(post))
+        self._bar.refresh()
+
+    def __exit__(self, *exc):
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        return False

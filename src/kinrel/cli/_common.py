@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 
+from kinrel._core.display import ProgressBar
 from kinrel._core.jsonio import dump_json  # noqa: F401  (the commands' JSON writer)
 from kinrel._core.validation import KinrelError
 
@@ -120,50 +121,12 @@ def joint_factors(model, deg: bool) -> np.ndarray:
     return np.where(model.prismatic, 1e-3, np.pi / 180.0)
 
 
-class progress_bar:
+class progress_bar(ProgressBar):
     """A terminal progress bar fed by estimators' progress dicts; silent when not a TTY.
 
-    Shows only for runs longer than a second. Usable as the ``progress`` callable.
+    Shows only for runs longer than a second. Usable as the ``progress`` callable (the
+    library's :class:`kinrel._core.display.ProgressBar`, ``tqdm.auto``, gated on a terminal).
     """
 
     def __init__(self, enabled: bool = True, min_seconds: float = 1.0):
-        self.enabled = enabled and sys.stderr.isatty()
-        self.min_seconds = min_seconds
-        self._bar = None
-        self._t0 = None
-
-    def __enter__(self):
-        import time
-
-        self._t0 = time.perf_counter()
-        return self
-
-    def __call__(self, info: dict) -> None:
-        if not self.enabled:
-            return
-        import time
-
-        if self._bar is None:
-            if time.perf_counter() - self._t0 < self.min_seconds:
-                return
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=1000, file=sys.stderr, leave=False, bar_format="{l_bar}{bar}| {postfix}")
-        frac = float(info.get("fraction", 0.0))
-        self._bar.n = int(1000 * min(max(frac, 0.0), 1.0))
-        post = []
-        if "samples" in info:
-            post.append(f"N={info['samples']:,}")
-        if info.get("reliability") is not None:
-            post.append(f"R={info['reliability']:.6f}")
-        if info.get("half_width") is not None:
-            post.append(f"±{info['half_width']:.1e}")
-        if "label" in info:
-            self._bar.set_description(str(info["label"]))
-        self._bar.set_postfix_str(" ".join(post))
-        self._bar.refresh()
-
-    def __exit__(self, *exc):
-        if self._bar is not None:
-            self._bar.close()
-        return False
+        super().__init__(enabled and sys.stderr.isatty(), min_seconds)

@@ -17,7 +17,7 @@ __getattr__, __dir__, __all__ = attach(__name__, {
         "FREE_AXES", "RedundancyOptimum", "RedundancySearch", "SelfMotion", "optimise_redundancy", "self_motion",
     ],
     "kinrel.workspace.selection": [
-        "BranchReliability", "FixturePlacement", "FreeAxisChoice", "free_axis_search", "ik_candidates",
+        "BranchRanking", "BranchReliability", "FixturePlacement", "FreeAxisChoice", "free_axis_search", "ik_candidates",
         "place_fixture", "rank_branches",
     ],
     "kinrel.workspace.trajectory": [

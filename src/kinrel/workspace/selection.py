@@ -29,7 +29,7 @@ from kinrel.uncertainty.errormodel import ErrorModel
 from kinrel.workspace.batch import LIMITING, evaluate_checked
 from kinrel.workspace.redundancy import FreeAxis, check_free_axis, optimise_redundancy, rotate_tool
 
-__all__ = ["ik_candidates", "free_axis_search", "FreeAxisChoice", "BranchReliability", "rank_branches",
+__all__ = ["ik_candidates", "free_axis_search", "FreeAxisChoice", "BranchReliability", "BranchRanking", "rank_branches",
            "FixturePlacement", "place_fixture"]
 
 
