@@ -43,8 +43,9 @@ __all__ = ["summary", "field_item", "quantity", "estimate", "format_value", "htm
 
 #: Arrays and sequences of at most this many scalars are shown inline; longer ones by shape/length.
 INLINE = 7
-#: Strings longer than this are cut (with an ellipsis).
+#: Strings longer than this are cut (with an ellipsis) in a repr; in HTML, beyond MAX_HTML_TEXT.
 MAX_TEXT = 48
+MAX_HTML_TEXT = 240
 
 #: Time units a summary may show: name -> seconds per unit.
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "min": 60.0, "h": 3600.0}
@@ -96,7 +97,9 @@ def format_value(v: Any, fmt: str = "g", *, quote: bool = True) -> str:
     if _is_number(v):
         return format_number(v, fmt)
     if isinstance(v, str):
-        v = v if len(v) <= MAX_TEXT else v[:MAX_TEXT - 1] + "…"
+        n = MAX_TEXT if quote else MAX_HTML_TEXT
+        if len(v) > n:  # a path keeps its end (the file name), other text its beginning
+            v = "…" + v[-(n - 1):] if "/" in v or "\\" in v else v[:n - 1] + "…"
         return repr(v) if quote else v
     shape = getattr(v, "shape", None)
     if shape is not None and hasattr(v, "dtype"):  # an array
@@ -189,7 +192,7 @@ def estimate(label: str | None, attr: str | Callable, *, ci: str | Callable | No
         if pair is not None and len(pair) == 2 and all(p is not None for p in pair):
             out += f" [{format_number(float(pair[0]) * factor, fmt)}, {format_number(float(pair[1]) * factor, fmt)}]"
         elif hw is not None and math.isfinite(float(hw)):
-            out += f" ± {format_number(float(hw) * factor, 'g' if fmt == 'prob' else fmt)}"
+            out += f" ± {format_number(float(hw) * factor, '.2g')}"
         else:
             return out + suffix
         out += suffix

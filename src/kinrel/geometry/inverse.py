@@ -66,7 +66,7 @@ Method = Literal["auto", "analytic", "numerical"]
 _METHODS = ("auto", "analytic", "numerical")
 
 
-@summary(field_item(len, "solutions"), "branch", "method", "complete",
+@summary(field_item(len, "solutions"), field_item(lambda s: tuple(sorted(set(s.branch))), "branches"), "method", "complete",
          quantity("max_residual", lambda s: float(np.max(s.residual[:, 0])) if len(s) else None, "mm", fmt=".2g"),
          field_item(lambda s: True if s.singular else None, "singular"))
 @dataclass(frozen=True)
