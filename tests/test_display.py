@@ -18,6 +18,7 @@ import pytest
 
 from kinrel._core import display
 from kinrel._core.validation import KinrelError
+from test_iso9283 import HAND_CMD, HAND_CSV  # the hand-computed ISO 9283 example
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -25,24 +26,6 @@ DEG = math.pi / 180
 MM_PER_M = 1000.0
 DEG_PER_RAD = 180.0 / math.pi
 MAX_REPR = 300
-
-HAND_CSV = """\
-pose_id, x, y, z, a, b, c
-P1, 101, 200, 300, 10.1,  0.0,  179.8
-P2, 500,   0,   0,  0.0,  0.0,    0.0
-P1,  99, 200, 300,  9.9,  0.0, -179.8
-P2, 500,   0,   3,  0.0,  0.0,    0.0
-P1, 100, 202, 300, 10.2,  0.3,  179.9
-P2, 500,   0,   0,  0.0,  0.0,    0.0
-P1, 100, 198, 300,  9.8, -0.3, -179.9
-P2, 500,   0,   3,  0.0,  0.0,    0.0
-"""
-HAND_CMD = """\
-pose_id, x, y, z, a, b, c
-P1, 100.3, 199.6, 300.0, 9.5, 0.1, 179.5
-P2, 500.0,   0.0,   0.0, 0.0, 0.0,   0.0
-"""
-
 
 # ============================================================================ building real results
 @pytest.fixture(scope="module")
@@ -62,6 +45,7 @@ def results(study):
     q = study.target("medium").q
     prob = Problem(em, q, dom, "medium")
     out["Problem"] = prob
+    out["Study"], out["Target"], out["RobotModel"], out["ErrorModel"] = study, study.targets[0], em.model, em
     out["ReliabilityResult"] = estimate(prob, "mc", samples=4000, seed=1)
     out["ReliabilityResult_analytic"] = estimate(prob, "analytic")
     from kinrel.reliability.analytic.gaussian import probability
@@ -152,6 +136,8 @@ def results(study):
     Qc = model.from_mechanical(rng.uniform(model.limits[:, 0] * 0.6, model.limits[:, 1] * 0.6, (12, model.n)))
     Pc = fk(true, Qc, limits="ignore")[:, :3, 3] + 1e-5 * rng.standard_normal((12, 3))
     cal = calibrate_robot(model, Qc, Pc, parameters=["a_2", "theta_2"])
+    from kinrel.measurement import JointPoseData
+    out["JointPoseData"] = JointPoseData(Qc, Pc, None, tuple(f"r{k}" for k in range(12)), tuple(range(2, 14)), "<array>")
     out["RobotCalibration"] = cal
     out["CalibrationResult"] = cal.result
     out["CalibrationResult_generic"] = calibrate(lambda p: np.array([[p[0] + p[1], p[0] - p[1], 2 * p[0]]]),
@@ -218,40 +204,39 @@ def _chunk(job, start, stop):
     return {"x": job * np.arange(start, stop, dtype=float)}
 
 
-#: Every public result class: name -> (the key in ``results``, the module that defines it).
-CLASSES = {
-    "Problem": "kinrel.reliability.problem", "ReliabilityResult": "kinrel.reliability.problem",
-    "AnalyticResult": "kinrel.reliability.analytic.gaussian", "BatchResult": "kinrel.reliability.analytic.gaussian",
-    "PoseDistribution": "kinrel.uncertainty.propagation", "IKSolutions": "kinrel.geometry.inverse",
-    "SingularityDistances": "kinrel.geometry.kinematics", "ReliabilityMap": "kinrel.workspace.maps",
-    "TrajectoryResult": "kinrel.workspace.trajectory", "OperationReliability": "kinrel.workspace.trajectory",
-    "BranchPath": "kinrel.workspace.paths", "BranchReliability": "kinrel.workspace.selection",
-    "BranchRanking": "kinrel.workspace.selection", "FreeAxisChoice": "kinrel.workspace.selection",
-    "FixturePlacement": "kinrel.workspace.selection", "SelfMotion": "kinrel.workspace.redundancy",
-    "RedundancyOptimum": "kinrel.workspace.redundancy", "RedundancySearch": "kinrel.workspace.redundancy",
-    "ChunkRun": "kinrel.workspace.execution",
-    "MeasurementSet": "kinrel.measurement.io", "PoseMeasurements": "kinrel.measurement.io",
-    "CommandedPose": "kinrel.measurement.io", "Registration": "kinrel.measurement.registration",
-    "ISO9283Report": "kinrel.measurement.performance", "ISO9283Pose": "kinrel.measurement.performance",
-    "PoseRepeatability": "kinrel.measurement.performance", "PoseAccuracy": "kinrel.measurement.performance",
-    "NormalityTests": "kinrel.measurement.stattests", "CovarianceTest": "kinrel.measurement.stattests",
-    "EigenvalueTest": "kinrel.measurement.stattests", "ModelComparison": "kinrel.measurement.comparison",
-    "PrincipalComparison": "kinrel.measurement.comparison", "ConfigurationComparison": "kinrel.measurement.comparison",
-    "RobotModelComparison": "kinrel.measurement.comparison", "ErrorModelFit": "kinrel.measurement.fitresults",
-    "CrossValidation": "kinrel.measurement.fitresults", "RobotErrorFit": "kinrel.measurement.fitresults",
-    "CalibrationResult": "kinrel.measurement.calibration", "RobotCalibration": "kinrel.measurement.calibration",
-    "FailureLog": "kinrel.lifetime.logs", "WeibullFit": "kinrel.lifetime.weibull",
-    "ProbabilityPlotData": "kinrel.lifetime.weibull", "TrendTest": "kinrel.lifetime.nhpp",
-    "PowerLawFit": "kinrel.lifetime.nhpp", "CramerVonMises": "kinrel.lifetime.nhpp",
-    "NHPPPlotData": "kinrel.lifetime.nhpp", "ModelAdvice": "kinrel.lifetime.advice",
-    "RegressionFit": "kinrel.lifetime.checks", "WienerFit": "kinrel.lifetime.checks",
-    "DegradationModelComparison": "kinrel.lifetime.checks", "AccuracyChecks": "kinrel.lifetime.checks",
-    "HorizonRow": "kinrel.lifetime.checks", "HorizonValidation": "kinrel.lifetime.checks",
-    "DegradationPreset": "kinrel.lifetime.degradation", "CovarianceDegradation": "kinrel.lifetime.degradation",
-    "CalibrationSchedule": "kinrel.lifetime.planning", "ReliabilityForecast": "kinrel.lifetime.planning",
-    "DegradationSpec": "kinrel.study.forecast", "TargetForecast": "kinrel.study.forecast",
-    "StudyForecast": "kinrel.study.forecast",
+#: Every public result class (and the study, robot and error model a notebook shows first), by the module
+#: that defines it (each must be built in ``results``).
+MODULES = {
+    "kinrel.study.files": "Study Target", "kinrel.geometry.model": "RobotModel",
+    "kinrel.uncertainty.errormodel": "ErrorModel",
+    "kinrel.reliability.problem": "Problem ReliabilityResult",
+    "kinrel.reliability.analytic.gaussian": "AnalyticResult BatchResult",
+    "kinrel.uncertainty.propagation": "PoseDistribution",
+    "kinrel.geometry.inverse": "IKSolutions",
+    "kinrel.geometry.kinematics": "SingularityDistances",
+    "kinrel.workspace.maps": "ReliabilityMap",
+    "kinrel.workspace.trajectory": "TrajectoryResult OperationReliability",
+    "kinrel.workspace.paths": "BranchPath",
+    "kinrel.workspace.selection": "BranchReliability BranchRanking FreeAxisChoice FixturePlacement",
+    "kinrel.workspace.redundancy": "SelfMotion RedundancyOptimum RedundancySearch",
+    "kinrel.workspace.execution": "ChunkRun",
+    "kinrel.measurement.io": "MeasurementSet PoseMeasurements CommandedPose JointPoseData",
+    "kinrel.measurement.registration": "Registration",
+    "kinrel.measurement.performance": "ISO9283Report ISO9283Pose PoseRepeatability PoseAccuracy",
+    "kinrel.measurement.stattests": "NormalityTests CovarianceTest EigenvalueTest",
+    "kinrel.measurement.comparison": "ModelComparison PrincipalComparison ConfigurationComparison RobotModelComparison",
+    "kinrel.measurement.fitresults": "ErrorModelFit CrossValidation RobotErrorFit",
+    "kinrel.measurement.calibration": "CalibrationResult RobotCalibration",
+    "kinrel.lifetime.logs": "FailureLog",
+    "kinrel.lifetime.weibull": "WeibullFit ProbabilityPlotData",
+    "kinrel.lifetime.nhpp": "TrendTest PowerLawFit CramerVonMises NHPPPlotData",
+    "kinrel.lifetime.advice": "ModelAdvice",
+    "kinrel.lifetime.checks": "RegressionFit WienerFit DegradationModelComparison AccuracyChecks HorizonRow HorizonValidation",
+    "kinrel.lifetime.degradation": "DegradationPreset CovarianceDegradation",
+    "kinrel.lifetime.planning": "CalibrationSchedule ReliabilityForecast",
+    "kinrel.study.forecast": "DegradationSpec TargetForecast StudyForecast",
 }
+CLASSES = {n: m for m, names in MODULES.items() for n in names.split()}
 
 
 class _Checker(html.parser.HTMLParser):
@@ -297,6 +282,15 @@ def test_every_class_is_covered(results):
         assert cls.__repr__ is not object.__repr__ and "_repr_html_" in dir(cls), name
         if name != "BranchRanking":
             assert cls.__repr__ is display.summary_repr, name
+    # and every class that declares a summary in src/ is in the list above (so it is tested here)
+    declared = set()
+    for path in (ROOT / "src" / "kinrel").rglob("*.py"):
+        lines = path.read_text(encoding="utf-8").splitlines()
+        for k, line in enumerate(lines):
+            if line.startswith("@summary("):
+                cls_line = next(x for x in lines[k + 1:] if x.startswith("class "))
+                declared.add(cls_line.split()[1].split("(")[0].rstrip(":"))
+    assert declared == set(CLASSES) - {"BranchRanking"}, declared ^ (set(CLASSES) - {"BranchRanking"})
 
 
 @pytest.mark.parametrize("key", sorted(CLASSES) + ["ReliabilityResult_analytic", "ReliabilityMap_plane",

@@ -46,6 +46,7 @@ from typing import Any, Literal, Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
+from kinrel._core.display import field_item, summary
 from kinrel._core.validation import KinrelError, as_float_array, check_choice
 from kinrel.geometry.rotations import is_rotation, make_transform, rotx, roty, rotz
 
@@ -133,6 +134,8 @@ def _freeze(a: ArrayLike) -> np.ndarray:
     return a
 
 
+@summary("name", "convention", field_item("n", "dof"), "joint_convention", field_item("ik", "ik"),
+         field_item(lambda m: tuple(m.configurations), "configurations"))
 @dataclass(frozen=True, eq=False)
 class RobotModel:
     """An immutable serial arm of revolute (and, for general frames, prismatic) joints.

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from kinrel._core.display import field_item, summary
 from kinrel._core.units import UNITS, scale, split_unit, to_si
 from kinrel._core.validation import KinrelError
 from kinrel.geometry.model import RobotModel
@@ -26,6 +27,7 @@ from kinrel.uncertainty.errormodel import GROUPS, ErrorModel, Mixture, Normal, T
 __all__ = ["Study", "Target", "load_study", "parse_study"]
 
 
+@summary("name", "q", "source", "branch", "free_axis")
 @dataclass(frozen=True, eq=False)
 class Target:
     """A named target: a configuration (user convention, rad) and how it was given."""
@@ -38,6 +40,8 @@ class Target:
     free_axis: str = "none"  # "tool_z": a symmetric tool, the rotation about its axis is free (docs/maps.md)
 
 
+@summary("name", field_item("model.name", "robot"), field_item(lambda s: tuple(t.name for t in s.targets), "targets"),
+         field_item(lambda s: type(s.tolerance).__name__, "tolerance"), field_item("errors.size", "error_parameters"), "source")
 @dataclass(frozen=True, eq=False)
 class Study:
     """A parsed, validated study (SI units throughout)."""

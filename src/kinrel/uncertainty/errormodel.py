@@ -28,6 +28,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from kinrel._core.display import field_item, summary
 from kinrel._core.validation import KinrelError, check_choice, check_nonnegative, check_positive, check_probability
 from kinrel.geometry.kinematics import parameter_jacobian
 from kinrel.geometry.model import RobotModel
@@ -238,6 +239,8 @@ def is_angle(name: str) -> bool:
     return kind in ("alpha", "beta", "theta", "rx", "ry", "rz")
 
 
+@summary(field_item("model.name", "robot"), field_item("size", "parameters"), field_item("is_gaussian", "gaussian"),
+         field_item(lambda e: tuple(sorted(e.per_move)) or None, "per_move"))
 @dataclass(frozen=True, eq=False)
 class ErrorModel:
     """Random geometric and joint errors of one robot model.
