@@ -23,7 +23,7 @@ from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import make_transform, wpr_to_matrix
 from kinrel.uncertainty.errormodel import GROUPS, ErrorModel, Mixture, Normal, TruncatedNormal, Uniform, is_angle, parameter_group
 
-__all__ = ["Study", "Target", "load_study", "parse_study"]
+__all__ = ["Study", "Target", "load_study", "parse_study", "parse_keep_out"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -517,6 +517,64 @@ def _tolerance(raw, where="tolerance"):
     return dom
 
 
+_KEEP_OUT_FIELDS = {"robot", "column_radius", "column_top", "link_radius", "floor", "boxes"}
+_KEEP_OUT_LENGTHS = ("column_radius", "column_top", "link_radius", "floor")
+
+
+def parse_keep_out(raw, model: RobotModel, where: str = "map.keep_out"):
+    """The ``[map.keep_out]`` table (docs/maps.md) as a :class:`kinrel.workspace.keepout.KeepOut`.
+
+    ``None`` (no table) gives the robot's own keep-out (column about J1, self-collision, no
+    floor); ``robot = false`` leaves only the floor and the boxes.
+    """
+    from kinrel.workspace.keepout import LINK_RADIUS, KeepOutBox, robot_keep_out
+
+    raw = {} if raw is None else _table(raw, where, "a table (robot, column_radius_mm, column_top_mm, "
+                                                      "link_radius_mm, floor_mm, boxes)")
+    unknown = {split_unit(k)[0] for k in raw} - _KEEP_OUT_FIELDS
+    if unknown:
+        raise KinrelError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}; expected robot, column_radius_mm, "
+                          "column_top_mm, link_radius_mm, floor_mm, boxes")
+    robot = raw.get("robot", True)
+    if not isinstance(robot, bool):
+        raise KinrelError(f"{where}.robot: expected true or false, got {_show(robot)}")
+    vals = {}
+    for name in _KEEP_OUT_LENGTHS:
+        v = _quantity(raw, name, "length", where, required=False)
+        if v is not None:
+            vals[name] = _number(v, f"{where}.{name}_mm")
+            if name in ("column_radius", "link_radius") and not vals[name] > 0:
+                raise KinrelError(f"{where}.{name}_mm: expected a length > 0, got {vals[name] * 1e3:g} mm")
+    boxes = raw.get("boxes", [])
+    if not isinstance(boxes, list):
+        raise KinrelError(f"{where}.boxes: expected a list of tables {{name, lower_mm, upper_mm}}, got {_show(boxes)}")
+    out = []
+    for k, b in enumerate(boxes):
+        bw = f"{where}.boxes[{k}]"
+        b = _table(b, bw, "a table {name, lower_mm, upper_mm}")
+        extra = {split_unit(key)[0] for key in b} - {"name", "lower", "upper"}
+        if extra:
+            raise KinrelError(f"{bw}: unknown field(s) {', '.join(sorted(extra))}; expected name, lower_mm, upper_mm")
+        lo = _vector(_quantity(b, "lower", "length", bw), 3, f"{bw}.lower")
+        hi = _vector(_quantity(b, "upper", "length", bw), 3, f"{bw}.upper")
+        name = b.get("name", f"box {k + 1}")
+        if not isinstance(name, str):
+            raise KinrelError(f"{bw}.name: expected text, got {_show(name)}")
+        lo = [_number(v, f"{bw}.lower_mm") for v in lo]
+        hi = [_number(v, f"{bw}.upper_mm") for v in hi]
+        if not all(a < c for a, c in zip(lo, hi)):
+            raise KinrelError(f"{bw}: expected lower_mm < upper_mm on x, y and z, got lower {[v * 1e3 for v in lo]} "
+                              f"and upper {[v * 1e3 for v in hi]} mm")
+        out.append(KeepOutBox(tuple(lo), tuple(hi), name))
+    if not robot:
+        for name in ("column_radius", "column_top", "link_radius"):
+            if name in vals:
+                raise KinrelError(f"{where}.{name}_mm: applies to the robot's keep-out; remove it or set robot = true")
+    return robot_keep_out(model, column=robot, column_radius=vals.get("column_radius"),
+                          column_top=vals.get("column_top"), floor=vals.get("floor"),
+                          link_radius=vals.get("link_radius", LINK_RADIUS if robot else None), boxes=out)
+
+
 def parse_study(raw: Mapping[str, Any], *, source: str = "<dict>") -> Study:
     """Validate a parsed TOML document and build the :class:`Study`."""
     if not isinstance(raw, Mapping):
@@ -548,6 +606,8 @@ def parse_study(raw: Mapping[str, Any], *, source: str = "<dict>") -> Study:
         raise KinrelError("errors: no parameter has a sigma > 0; nothing is random")
     targets = _targets(model, raw["targets"])
     tol = _tolerance(raw["tolerance"])
+    if isinstance(raw.get("map"), Mapping) and "keep_out" in raw["map"]:
+        parse_keep_out(raw["map"]["keep_out"], model)  # refused at load, not when the map is drawn
     est = to_si(raw.get("estimator", {}), "estimator")
     return Study(
         name=str(meta.get("name", Path(source).stem if source != "<dict>" else "study")),

@@ -18,10 +18,10 @@ from kinrel._core.validation import KinrelError
 from kinrel.geometry.rotations import wpr_to_matrix
 from kinrel.workspace import Execution, ReliabilityMap, joint_map, plane_map
 
-__all__ = ["MAP_KEYS", "study_section", "map_settings", "study_map"]
+__all__ = ["MAP_KEYS", "study_section", "map_settings", "map_keep_out", "study_map"]
 
 MAP_KEYS = frozenset({"type", "joints", "range", "plane_range", "size", "reference", "origin", "axis_u", "axis_v", "wpr",
-                      "method", "ci_half_width", "seed", "r_min", "chunk_size", "free_axis", "angles"})
+                      "method", "ci_half_width", "seed", "r_min", "chunk_size", "free_axis", "angles", "keep_out"})
 
 
 def study_section(study, name: str) -> dict:
@@ -42,6 +42,14 @@ def map_settings(study) -> dict:
     return cfg
 
 
+def map_keep_out(study):
+    """The keep-out volumes of the study's maps (``[map.keep_out]``; default: the robot's own, docs/maps.md)."""
+    from kinrel.study.files import parse_keep_out
+
+    raw = study.raw.get("map", {})
+    return parse_keep_out(raw.get("keep_out") if isinstance(raw, Mapping) else None, study.model)
+
+
 def _pairs(v, where):
     a = np.asarray(v, dtype=float)
     if a.shape == (4,):
@@ -53,12 +61,13 @@ def _pairs(v, where):
 
 def study_map(study, *, kind=None, reference=None, joints=None, ranges=None, size=None, origin=None, axis_u=None,
               axis_v=None, plane_range=None, wpr=None, method=None, ci_half_width=None, seed=None,
-              execution: Execution | None = None) -> ReliabilityMap:
+              execution: Execution | None = None, keep_out=None) -> ReliabilityMap:
     """The map a study's ``[map]`` section describes; keyword arguments (SI) override it.
 
     Joint maps fix the other joints at the ``reference`` target (default: the first target);
     plane maps use ``origin``, in-plane axes ``axis_u``/``axis_v``, ``plane_range`` and the tool
-    orientation ``wpr``. ``execution`` (:class:`kinrel.workspace.Execution`) goes to
+    orientation ``wpr``. Both exclude the cells where the arm enters a keep-out volume
+    (``keep_out``, default :func:`map_keep_out`). ``execution`` (:class:`kinrel.workspace.Execution`) goes to
     :func:`~kinrel.workspace.joint_map` / :func:`~kinrel.workspace.plane_map`; without a
     chunk size of its own it takes the section's ``chunk_size``.
 
@@ -80,6 +89,7 @@ def study_map(study, *, kind=None, reference=None, joints=None, ranges=None, siz
     method, ci_half_width, seed
         As for :func:`kinrel.workspace.joint_map`.
     execution : Execution, optional
+    keep_out : KeepOut, optional
 
     Returns
     -------
@@ -105,6 +115,7 @@ def study_map(study, *, kind=None, reference=None, joints=None, ranges=None, siz
         seed=seed if seed is not None else cfg.get("seed", 0),
         execution=execution,
         metadata={"study": study.name, "source": study.source},
+        keep_out=map_keep_out(study) if keep_out is None else keep_out,
     )
     free_axis = cfg.get("free_axis", "none")
     if kind == "joints":

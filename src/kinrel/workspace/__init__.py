@@ -11,6 +11,7 @@ from kinrel._core.lazy import attach
 __getattr__, __dir__, __all__ = attach(__name__, {
     "kinrel.workspace.batch": ["METHODS", "cell_keys", "evaluate_configurations"],
     "kinrel.workspace.execution": ["ChunkRun", "Execution", "RunInterrupted", "run_chunks"],
+    "kinrel.workspace.keepout": ["KeepOut", "KeepOutBox", "arm_points", "robot_keep_out"],
     "kinrel.workspace.maps": ["ReliabilityMap", "joint_map", "plane_map"],
     "kinrel.workspace.paths": ["BranchPath", "choose_branches", "make_path"],
     "kinrel.workspace.redundancy": [

@@ -119,6 +119,9 @@ class ReliabilityMap:
     angle : (n0, n1) float or None
         Plane maps with a free tool axis: the chosen rotation about the tool z axis (rad; the
         cell's pose is ``T Rz(angle)``), NaN where unreachable; None otherwise.
+    excluded : (n0, n1) bool or None
+        Maps with a keep-out (:mod:`kinrel.workspace.keepout`): cells the arm reaches only by
+        entering a keep-out volume (they are also unreachable); None without a keep-out.
     """
 
     kind: str
@@ -149,6 +152,7 @@ class ReliabilityMap:
     method: str = "analytic"
     metadata: Mapping[str, Any] = field(default_factory=dict)
     angle: np.ndarray | None = None
+    excluded: np.ndarray | None = None
 
     ARRAYS = ("reachable", "reliability", "failure_probability", "position_reliability", "orientation_reliability",
               "limiting", "half_width", "samples", "analytic", "condition_number", "sigma_min", "elbow", "wrist",
@@ -157,10 +161,13 @@ class ReliabilityMap:
 
     def __post_init__(self):
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
-        for name in self.ARRAYS + (("angle",) if self.angle is not None else ()):
+        for name in self.ARRAYS + self._optional():
             a = np.asarray(getattr(self, name))
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+
+    def _optional(self) -> tuple[str, ...]:
+        return tuple(k for k in ("angle", "excluded") if getattr(self, k) is not None)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -281,7 +288,7 @@ class ReliabilityMap:
 
     def to_npz(self, path) -> None:
         """Every array plus the axes and a JSON header (``np.load(path)``; :meth:`from_npz`)."""
-        arrays = {k: getattr(self, k) for k in self.ARRAYS + (("angle",) if self.angle is not None else ())}
+        arrays = {k: getattr(self, k) for k in self.ARRAYS + self._optional()}
         header = {"kind": self.kind, "axis_names": list(self.axis_names), "branch_labels": list(self.branch_labels),
                   "method": self.method, "metadata": jsonable(dict(self.metadata))}
         np.savez_compressed(path, axis0=self.axes[0], axis1=self.axes[1], header=np.array(json.dumps(header)), **arrays)
@@ -290,7 +297,7 @@ class ReliabilityMap:
     def from_npz(cls, path) -> "ReliabilityMap":
         with np.load(path, allow_pickle=False) as z:
             h = json.loads(str(z["header"]))
-            arrays = {k: z[k] for k in cls.ARRAYS + (("angle",) if "angle" in z.files else ())}
+            arrays = {k: z[k] for k in cls.ARRAYS + tuple(k for k in ("angle", "excluded") if k in z.files)}
             return cls(kind=h["kind"], axis_names=tuple(h["axis_names"]), axes=(z["axis0"], z["axis1"]),
                        branch_labels=tuple(h["branch_labels"]), method=h["method"], metadata=h["metadata"], **arrays)
 
@@ -320,6 +327,7 @@ class MapJob:
     max_samples: int = 1 << 22
     free_axis: str = "none"
     angles: int = 36
+    keep_out: Any = None  # kinrel.workspace.keepout.KeepOut
 
     @property
     def shape(self):
@@ -350,18 +358,30 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
         q[:, job.joints[0]] = a0
         q[:, job.joints[1]] = a1
         reach = model.within_limits(q)
+        if job.keep_out is not None:
+            blocked = reach & job.keep_out.collides(model, q)
+            reach = reach & ~blocked
         pos_w = fk(model, q, limits="ignore")[:, :3, 3]
     elif job.free_axis == "tool_z":
         P = job.origin + a0[:, None] * job.plane_axes[0] + a1[:, None] * job.plane_axes[1]
         poses = make_transform(np.broadcast_to(job.rotation, (m, 3, 3)), P)
         q, angle, _, pick = free_axis_search(errors, job.domain, poses, angles=job.angles).best()
         reach = pick >= 0
+        if job.keep_out is not None:  # the chosen angle and branch only (docs/maps.md)
+            blocked = reach & job.keep_out.collides(model, np.where(reach[:, None], q, np.nan))
+            reach = reach & ~blocked
         branch = pick.astype(np.int16)
         pos_w = P
     else:
         P = job.origin + a0[:, None] * job.plane_axes[0] + a1[:, None] * job.plane_axes[1]
         poses = make_transform(np.broadcast_to(job.rotation, (m, 3, 3)), P)
         Qc, valid, _ = ik_candidates(model, poses)
+        if job.keep_out is not None:  # the most reliable branch among those that stay out
+            before = valid.any(axis=1)
+            rows, cols = np.nonzero(valid)
+            valid = valid.copy()
+            valid[rows, cols] = ~job.keep_out.collides(model, Qc[rows, cols])
+            blocked = before & ~valid.any(axis=1)
         reach = valid.any(axis=1)
         rows, cols = np.nonzero(valid)
         ev = evaluate_checked(errors, job.domain, Qc[rows, cols], singularities=False, parts=False)
@@ -379,6 +399,8 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
     }
     if job.free_axis == "tool_z":
         out["angle"] = np.where(reach, angle, np.nan)
+    if job.keep_out is not None:
+        out["excluded"] = blocked
     fl = np.full(m, np.nan)
     for k in FLOAT_FIELDS + SING_FIELDS + ("half_width", "analytic"):
         out[k] = fl.copy()
@@ -399,7 +421,7 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
 def _assemble(job: MapJob, parts: list[dict], method: str, metadata: dict, axis_names, labels) -> ReliabilityMap:
     n0, n1 = job.shape
     arrays = {}
-    for k in ReliabilityMap.ARRAYS + (("angle",) if "angle" in parts[0] else ()):
+    for k in ReliabilityMap.ARRAYS + tuple(k for k in ("angle", "excluded") if k in parts[0]):
         v = np.concatenate([p[k] for p in parts], axis=0)
         arrays[k] = v.reshape((n0, n1) + v.shape[1:])
     return ReliabilityMap(kind=job.kind, axis_names=tuple(axis_names), axes=tuple(np.asarray(a) for a in job.axes),
@@ -460,6 +482,7 @@ def joint_map(
     seed: int | None = 0,
     execution: Execution | None = None,
     metadata: Mapping | None = None,
+    keep_out=None,
 ) -> ReliabilityMap:
     """R over a grid of two joints, the others fixed at ``q_ref`` (paper Figure 9).
 
@@ -486,6 +509,9 @@ def joint_map(
         scale-out, incremental output and progress (:class:`kinrel.workspace.Execution`).
     metadata : mapping, optional
         Recorded in the map's metadata and the run specification.
+    keep_out : KeepOut, optional
+        Keep-out volumes (:mod:`kinrel.workspace.keepout`): configurations that enter one
+        are unreachable and flagged in ``excluded``.
 
     Returns
     -------
@@ -515,9 +541,15 @@ def joint_map(
     elif method == "cv":
         errors.require_gaussian("the control-variate map (use method='mc')")
     job = MapJob(PortableErrors(errors), domain, "joints", axes, method, h, _seed_for(seed, execution),
-                 q_ref=q_ref, joints=tuple(js))
+                 q_ref=q_ref, joints=tuple(js), keep_out=keep_out)
     return _run(job, execution.with_chunk_size(4096 if method == "analytic" else 512), axis_names=names, labels=(),
-                spec_extra={"q_ref": q_ref.tolist(), "joints": [j + 1 for j in js], **dict(metadata or {})})
+                spec_extra={"q_ref": q_ref.tolist(), "joints": [j + 1 for j in js], **_keep_out_spec(keep_out),
+                            **dict(metadata or {})})
+
+
+def _keep_out_spec(keep_out) -> dict:
+    """The keep-out's entry of a map's specification and metadata (none without one)."""
+    return {} if keep_out is None else {"keep_out": keep_out.to_dict()}
 
 
 def _user_range(model: RobotModel, j: int, q_ref) -> tuple[float, float]:
@@ -562,6 +594,7 @@ def plane_map(
     metadata: Mapping | None = None,
     free_axis: Literal["none", "tool_z"] = "none",
     angles: int = 36,
+    keep_out=None,
 ) -> ReliabilityMap:
     """R over a workspace plane for a fixed tool orientation (paper Figure 17).
 
@@ -591,6 +624,10 @@ def plane_map(
         ``tool_z``: a symmetric tool; every cell takes the most reliable rotation about the
         tool z axis (``angles`` grid over one turn, then refined) and its branch.
     angles : int
+    keep_out : KeepOut, optional
+        Keep-out volumes (:mod:`kinrel.workspace.keepout`): each cell keeps the most
+        reliable branch that stays out of them (with a free axis: the chosen branch and
+        angle are tested); cells without one are unreachable and flagged in ``excluded``.
 
     Returns
     -------
@@ -640,9 +677,11 @@ def plane_map(
             "check the plane's height, ranges and the orientation"
         )
     job = MapJob(PortableErrors(errors), domain, "plane", axes, method, h, _seed_for(seed, execution),
-                 origin=o, plane_axes=A, rotation=Rm, free_axis="tool_z" if free else "none", angles=int(angles))
+                 origin=o, plane_axes=A, rotation=Rm, free_axis="tool_z" if free else "none", angles=int(angles),
+                 keep_out=keep_out)
     extra = {"free_axis": "tool_z", "angles": int(angles)} if free else {}
     return _run(job, execution.with_chunk_size(2048 if method == "analytic" else 512), axis_names=("u", "v"),
                 labels=labels,
                 spec_extra={"origin": o.tolist(), "plane_axes": A.tolist(), "rotation": Rm.tolist(), **extra,
+                            **_keep_out_spec(keep_out),
                             **dict(metadata or {})})
