@@ -154,21 +154,31 @@ def test_method_comparison_error_bars_span_the_intervals():
         {"target": "B", "method": "mc", "reliability": 0.905, "ci": (0.900, 0.910)},
         {"target": "B", "method": "qmc", "reliability": 0.907, "ci": (0.9065, 0.9075)},
     ]
-    ax = figures.method_comparison(res, r_min=0.9).axes[0]
+    fig = figures.method_comparison(res, r_min=0.9)
+    ax, ax2 = fig.axes[:2]
+    assert ax.get_yscale() == "log" and ax.get_ylabel().startswith("failure probability 1 − R")
     eb = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
     assert sorted(c.get_label() for c in eb) == ["mc", "qmc"]  # one per method with intervals
-    for c in eb:
+    for c in eb:  # the bars span [1 - high, 1 - low]
         segs = c.lines[2][0].get_segments()
-        want = sorted(tuple(r["ci"]) for r in res if r["method"] == c.get_label())
+        want = sorted((1 - r["ci"][1], 1 - r["ci"][0]) for r in res if r["method"] == c.get_label())
         got = sorted((min(s[:, 1]), max(s[:, 1])) for s in segs)
         assert np.allclose(got, want, atol=1e-12)
     marks = {ln.get_gid(): ln for ln in ax.lines if (ln.get_gid() or "").startswith("R:")}
     assert set(marks) == {"R:analytic", "R:mc", "R:qmc"}
-    assert sorted(marks["R:analytic"].get_ydata()) == [0.91, 0.97]
+    assert np.allclose(sorted(marks["R:analytic"].get_ydata()), [0.03, 0.09])
     assert [t.get_text() for t in ax.get_xticklabels()] == ["A", "B"]
     texts = {t.get_text() for t in ax.texts}
-    assert {"0.970", "0.968", "0.905"} <= texts
-    assert ax.get_ylabel() == "reliability R"
+    assert {"0.03", "0.032", "0.095"} <= texts  # 1 - R, three significant digits
+    # the difference panel: R - R_analytic (x 1e3) with the interval of the difference
+    (dm,) = [ln for ln in ax2.lines if ln.get_gid() == "diff:mc"]
+    assert np.allclose(sorted(dm.get_ydata()), [-5.0, -2.0])
+    eb2 = [c for c in ax2.containers if isinstance(c, ErrorbarContainer)]
+    spans = sorted((min(s[:, 1]), max(s[:, 1])) for c in eb2 for s in c.lines[2][0].get_segments())
+    want = sorted([(-5.0, 1.0), (-10.0, 0.0), (-1.5, -0.5), (-3.5, -2.5)])
+    assert np.allclose(spans, want, atol=1e-9)
+    # without an analytic result: one panel
+    assert len(figures.method_comparison([r for r in res if r["method"] != "analytic"]).axes) == 1
 
 
 # ----------------------------------------------------------------------------- maps
@@ -194,7 +204,8 @@ def test_reliability_map_masks_unreachable_cells_and_labels_them():
     assert np.allclose(arr.compressed(), R[~want])
     (bg,) = _patches(ax, "unreachable")
     assert bg.get_hatch() == "///"
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    (leg,) = fig.legends  # below the axes, never over the cells
+    labels = [t.get_text() for t in leg.get_texts()]
     assert "unreachable" in labels and "R = 0.97" in labels
     assert ax.get_xlabel() == "x (mm)"
     # extreme markers at the true max / min of the reachable cells
@@ -203,6 +214,40 @@ def test_reliability_map_masks_unreachable_cells_and_labels_them():
     assert (mx.get_xdata()[0], mx.get_ydata()[0]) == (x[ix], y[iy])
     with pytest.raises(KinrelError, match="shape"):
         figures.reliability_map(x, y, R.T)
+
+
+def test_reliability_map_keep_out_and_boundary_maximum():
+    """Excluded cells are masked and drawn apart; a maximum beside them is labelled and the interior optimum marked."""
+    x = np.linspace(-4.0, 4.0, 9)
+    y = np.linspace(-4.0, 4.0, 9)
+    X, Y = np.meshgrid(x, y)
+    R = 0.99 - 0.001 * (X**2 + Y**2)  # peak at the centre
+    ex = (X**2 + Y**2) <= 1.0  # a keep-out around the peak
+    fig = figures.reliability_map(x, y, R, excluded=ex, equal_aspect=True, circles=[(0.0, 0.0, 1.2, "column")])
+    ax = fig.axes[0]
+    (mesh,) = [c for c in ax.collections if isinstance(c, QuadMesh) and c.get_gid() == "R"]
+    assert np.array_equal(np.ma.getmaskarray(mesh.get_array()).reshape(R.shape), ex)
+    assert [c for c in ax.collections if c.get_gid() == "keep-out"]
+    (mx,) = [ln for ln in ax.lines if ln.get_gid() == "Rmax"]
+    Rv = np.where(ex, -np.inf, R)
+    iy, ix = np.unravel_index(np.argmax(Rv), R.shape)
+    assert (mx.get_xdata()[0], mx.get_ydata()[0]) == (x[ix], y[iy])
+    assert "next to an excluded" in mx.get_label()
+    (st,) = [ln for ln in ax.lines if ln.get_gid() == "Rmax_interior"]
+    # the interior optimum: the best cell whose 8 neighbours are valid and that is off the grid's edge
+    ok = ~ex
+    best, where = -np.inf, None
+    for i in range(1, 8):
+        for j in range(1, 8):
+            if ok[i - 1:i + 2, j - 1:j + 2].all() and R[i, j] > best:
+                best, where = R[i, j], (x[j], y[i])
+    assert (st.get_xdata()[0], st.get_ydata()[0]) == where
+    assert ax.get_aspect() == 1.0
+    assert [p for p in ax.patches if p.get_gid() == "keep-out-outline"][0].get_radius() == 1.2
+    # a maximum on the grid's edge is called so
+    R2 = 0.99 - 0.001 * (X - 4.0) ** 2
+    (mx2,) = [ln for ln in figures.reliability_map(x, y, R2).axes[0].lines if ln.get_gid() == "Rmax"]
+    assert "grid's edge" in mx2.get_label()
 
 
 def test_reliability_surface_leaves_unreachable_cells_out():
@@ -230,7 +275,32 @@ def test_convergence_lines_are_the_history():
     assert np.allclose(ax2.lines[0].get_ydata(), 0.5 * (H[:, 3] - H[:, 2]))
     band = ax.collections[0].get_paths()[0].vertices
     assert band[:, 1].min() == pytest.approx(H[:, 2].min()) and band[:, 1].max() == pytest.approx(H[:, 3].max())
-    assert any(np.allclose(x.get_ydata(), 0.951) for x in ax.lines if x.get_gid() is None)
+    (ref,) = [x for x in ax.lines if (x.get_gid() or "").startswith("reference:")]
+    assert np.allclose(ref.get_ydata(), 0.951)
+    assert ax.get_legend() is None and len(fig.legends) == 1  # the legend below the panels, not over a curve
+
+
+def test_convergence_colours_per_target_and_relative_axis():
+    h = {t: tuple((n, r0 + 0.1 / n, r0 - 1 / math.sqrt(n), r0 + 1 / math.sqrt(n)) for n in (100, 1000, 10000))
+         for t, r0 in (("A", 0.95), ("B", 0.90))}
+    res = [{"target": t, "method": "mc", "reliability": h[t][-1][1], "ci": h[t][-1][2:], "history": h[t]}
+           for t in ("A", "B")]
+    res += [{"target": "A", "method": "analytic", "reliability": 0.951, "ci": None},
+            {"target": "B", "method": "analytic", "reliability": 0.899, "ci": None}]
+    fig = figures.convergence(res)
+    ax, ax2 = fig.axes[:2]
+    for t, r0 in (("A", 0.951), ("B", 0.899)):
+        (ln,) = [x for x in ax.lines if x.get_gid() == f"history:{t}:mc"]
+        (ref,) = [x for x in ax.lines if x.get_gid() == f"reference:{t}"]
+        assert ln.get_color() == ref.get_color()  # the reference in its own curve's colour
+        H = np.array(h[t])
+        assert np.allclose(ln.get_ydata(), (H[:, 1] - r0) * 1e3)  # R - R_analytic, x 1e3
+        assert np.allclose(ref.get_ydata(), 0.0)
+    assert ax.get_ylabel() == "R − R_analytic (×10⁻³)"
+    (guide,) = [x for x in ax2.lines if x.get_linestyle() == ":"]
+    assert guide.get_zorder() < min(x.get_zorder() for x in ax2.lines if x is not guide)
+    n, w = guide.get_xdata(), guide.get_ydata()
+    assert np.allclose(w * np.sqrt(n), w[0] * np.sqrt(n[0]))  # slope -1/2
 
 
 # ----------------------------------------------------------------------------- importance
@@ -263,6 +333,21 @@ def test_measured_vs_model_ellipses():
     wm = np.linalg.eigvalsh(M[np.ix_([0, 2], [0, 2])] * 1e6)
     assert ed.height == pytest.approx(2 * math.sqrt(CHI2_2_95 * wm[0]))
     assert ed.center == pytest.approx((0.0, 0.0))
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "measured mean" not in labels  # it sits on the nominal by construction
+    assert not [c for c in ax.child_axes if c.get_gid() == "inset"]  # comparable spreads: no inset
+
+
+def test_measured_vs_model_inset_when_scales_differ():
+    M = _cov3()
+    X = np.random.default_rng(5).multivariate_normal(np.zeros(3), 1e-4 * M, 60)  # sigma 100 x smaller
+    assert figures.sigma_ratio(X, M) == pytest.approx(
+        math.sqrt(np.linalg.eigvalsh(M).max() / np.linalg.eigvalsh(np.cov(X, rowvar=False)).max()))
+    assert figures.sigma_ratio(X, M) > 50
+    ax = figures.measured_vs_model(X, M).axes[0]
+    (ins,) = [c for c in ax.child_axes if c.get_gid() == "inset"]
+    lo, hi = ins.get_xlim()
+    assert hi - lo < 0.1 * (ax.get_xlim()[1] - ax.get_xlim()[0])
 
 
 def test_variance_comparison_bar_heights():
@@ -276,7 +361,7 @@ def test_variance_comparison_bar_heights():
         meas = [p.get_height() for p in ax.patches if p.get_gid() == f"measured:{'xyz'[a]}"]
         assert model == pytest.approx([M[a, a] * 1e6, 2 * M[a, a] * 1e6])
         assert meas == pytest.approx([np.var(X[:, a], ddof=1) * 1e6 for X in Xs])
-        assert ax.get_ylabel() == "variance (mm²)"
+        assert ax.get_ylabel() == "variance (mm²)" and ax.get_yscale() == "log"
     with pytest.raises(KinrelError):
         figures.variance_comparison(Xs, [M])
 
@@ -290,12 +375,35 @@ def test_failure_curve_draws_the_data():
     fig = figures.failure_curve(data)
     ax = fig.axes[0]
     (obs,) = [ln for ln in ax.lines if ln.get_gid() == "observed"]
-    assert np.allclose(obs.get_xdata(), [0, 100, 400, 900, 1500])
-    assert np.allclose(obs.get_ydata(), [0, 1, 2, 3, 4])
+    assert np.allclose(obs.get_xdata(), [0, 100, 400, 900, 1500, 2000])  # flat to the end of observation
+    assert np.allclose(obs.get_ydata(), [0, 1, 2, 3, 4, 4])
     (fit,) = [ln for ln in ax.lines if ln.get_gid() == "fitted"]
     assert np.allclose(fit.get_xdata(), grid) and np.allclose(fit.get_ydata(), 0.01 * grid**0.8)
     assert ax.get_xlabel() == "operating time (h)"
     assert fig.axes[1].get_ylabel() == "failures per 1000 h"
+
+
+def test_failure_curve_verdict_interval_and_bins_that_do_not_end_empty():
+    from kinrel.lifetime import fit_power_law, laplace_test, nhpp_plot_data
+
+    t = np.array([300.0, 900.0, 1400.0, 2200.0, 2600.0, 3100.0, 3500.0, 3600.0])
+    fit = fit_power_law(t, end_time=5000.0)
+    trend = laplace_test(t, end_time=5000.0)
+    fig = figures.failure_curve(nhpp_plot_data(t, fit), fit=fit, trend=trend)
+    ax, ax2 = fig.axes[:2]
+    (verdict,) = [x for x in ax.texts if x.get_gid() == "verdict"]
+    assert f"p = {trend.p_value:.2f}" in verdict.get_text()
+    assert ("HPP" in verdict.get_text()) == (trend.p_value >= 0.05)
+    (fitted,) = [ln for ln in ax.lines if ln.get_gid() == "fitted"]
+    lo, hi = fit.beta_ci
+    assert f"[{lo:.2f}, {hi:.2f}]" in fitted.get_label()
+    # equal-count bins: the last bin ends at T = 5000 h and is not empty (a fixed-width one, 4200-5000 h, is)
+    edges, rate = figures.equal_count_bins(t, 5000.0, 4)
+    assert edges[0] == 0 and edges[-1] == 5000.0 and np.all(rate > 0)
+    counts = rate * np.diff(edges)
+    assert counts.sum() == pytest.approx(t.size)
+    assert np.allclose(edges[1:-1], [900.0, 2200.0, 3100.0])  # every 2nd failure
+    assert np.histogram(t, bins=np.linspace(0, 5000, 7))[0][-1] == 0
 
 
 def test_reliability_over_time_calibrations_and_r_min():
@@ -308,6 +416,45 @@ def test_reliability_over_time_calibrations_and_r_min():
     assert rm.get_ydata()[0] == 0.985
     (rt,) = [ln for ln in ax.lines if ln.get_gid() == "R(t)"]
     assert np.allclose(rt.get_ydata(), r)
+
+
+def test_reliability_forecasts_every_target_with_band_and_own_calibrations():
+    t = np.linspace(0, 10000, 50)
+    curves = [{"name": "a", "times": t, "reliability": 0.99 - 1e-6 * t, "lower": 0.985 - 1e-6 * t,
+               "upper": 0.995 - 1e-6 * t, "calibrations": (4000.0,)},
+              {"name": "b", "times": t, "reliability": 0.97 - 1e-6 * t, "calibrations": ()}]
+    fig = figures.reliability_forecasts(curves, r_min=0.95)
+    ax = fig.axes[0]
+    for c in curves:
+        (ln,) = [x for x in ax.lines if x.get_gid() == f"R(t):{c['name']}"]
+        assert np.allclose(ln.get_ydata(), c["reliability"])
+    (band,) = [x for x in ax.collections if x.get_gid() == "band:a"]
+    v = band.get_paths()[0].vertices
+    assert v[:, 1].min() == pytest.approx(0.975) and v[:, 1].max() == pytest.approx(0.995)
+    (cal,) = [x for x in ax.lines if x.get_gid() == "calibration:a"]
+    assert cal.get_xdata()[0] == 4000.0 and cal.get_color() == [x for x in ax.lines if x.get_gid() == "R(t):a"][0].get_color()
+    assert not [x for x in ax.lines if x.get_gid() == "calibration:b"]
+
+
+def test_pose_cloud_panel_one_scale_r_labels_and_outside_samples():
+    cov = _cov3()
+    A, B = _gaussian(cov, 500, 1), 3.0 * _gaussian(cov, 500, 2)
+    ins = np.ones(500, bool)
+    ins[:37] = False
+    fig = figures.pose_cloud_panel([{"name": "a", "samples": A, "inside": ins, "reliability": 0.9},
+                                    {"name": "b", "samples": B, "reliability": 0.5}],
+                                   domain=dom.Sphere(1e-3), planes=("xy", "yz"))
+    axes = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    assert len(axes) == 4
+    assert axes[0].get_xlim() == axes[1].get_xlim() and axes[0].get_ylim() == axes[1].get_ylim()  # one scale per row
+    assert axes[2].get_xlim() == axes[3].get_xlim()
+    lim = max(np.abs(B[:, :2]).max(), np.abs(A[:, :2]).max()) * 1e3
+    assert axes[0].get_xlim()[1] - axes[0].get_xlim()[0] >= 2 * 0.9 * lim * 0.5
+    labels = [[t.get_text() for t in a.texts if t.get_gid() == "R-label"] for a in axes]
+    assert labels == [["R = 0.9000"], ["R = 0.5000"], ["R = 0.9000"], ["R = 0.5000"]]
+    (out,) = [c for c in axes[0].collections if c.get_gid() == "outside"]
+    assert np.allclose(out.get_offsets(), A[:37, :2] * 1e3)
+    assert len([a for a in fig.axes if a.get_label() == "<colorbar>"]) == 1 and len(fig.legends) == 1
 
 
 # ----------------------------------------------------------------------------- output

@@ -30,6 +30,9 @@ from kinrel.study.files import load_study, parse_study  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PLANAR = EXAMPLES / "planar_2r_table9.toml"
+DEMO = EXAMPLES / "fanuc_lrmate200id7l_insertion.toml"
+FIG_RE = re.compile(r'<figure><img src="data:image/png;base64,[A-Za-z0-9+/=]+" alt="([^"]*)"><figcaption>([^<]*)'
+                    r"</figcaption></figure>")
 CHROMIUM = "/usr/bin/chromium"
 IMG_RE = re.compile(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
@@ -116,6 +119,70 @@ def test_unknown_method_is_a_warning_not_an_error():
     assert {r.method for r in run.results} <= {"analytic"}
     html_text = rep.render_html(run, dpi=40)
     assert "no_such_method" in html_text
+
+
+@pytest.fixture(scope="module")
+def demo_report(tmp_path_factory):
+    """The demo study's report with its life data (the inputs of ``make demo``), smaller runs and grids."""
+    out = tmp_path_factory.mktemp("demo") / "demo.html"
+    summary = rep.write_report(load_study(DEMO), out, methods=_methods() or None, samples=20000, seed=3,
+                               cloud_samples=600, map_size=24, dpi=60,
+                               failure_log=EXAMPLES / "failure_log_synthetic.csv")
+    return out.read_text(encoding="utf-8"), summary
+
+
+def _section(text: str, sid: str) -> str:
+    m = re.search(rf'<section id="{sid}">(.*?)</section>', text, re.S)
+    assert m, f"no section {sid}"
+    return m.group(1)
+
+
+def test_every_figure_is_numbered_and_captioned(demo_report, planar_report):
+    import html as _html
+
+    for text in (demo_report[0], planar_report[0].read_text(encoding="utf-8")):
+        figs = FIG_RE.findall(text)
+        assert len(figs) == len(IMG_RE.findall(text)) == text.count("<figure>") > 0
+        for k, (alt, cap) in enumerate(figs, start=1):
+            cap = _html.unescape(cap)
+            assert cap.startswith(f"Figure {k}. ") and len(cap) > len(f"Figure {k}. ") + 30
+            assert _html.unescape(alt) == cap
+
+
+def test_demo_report_has_the_joint_map_and_the_workspace_map(demo_report):
+    import html as _html
+
+    text, _ = demo_report
+    sec = _html.unescape(_section(text, "map"))
+    assert "<h3>Joint map</h3>" in sec and "<h3>Workspace map</h3>" in sec
+    caps = [_html.unescape(c) for _, c in FIG_RE.findall(_section(text, "map"))]
+    assert len(caps) == 2
+    assert "two-joint map" in caps[0] and "“medium”" in caps[0]
+    assert "workspace map" in caps[1] and "plane z = 250 mm (top view, World X right, Y up)" in caps[1]
+    assert "excluded by the keep-out (robot column r = 150 mm" in caps[1]
+    assert "excluded by the keep-out" in sec
+    for b64 in IMG_RE.findall(_section(text, "map")):
+        img = matplotlib.image.imread(io.BytesIO(base64.b64decode(b64)))
+        assert img.shape[0] > 100 and float(img.std()) > 0.01
+
+
+def test_demo_report_inputs_failures_and_life_data(demo_report):
+    import html as _html
+
+    text, _ = demo_report
+    inputs = _html.unescape(_section(text, "inputs"))
+    assert inputs.count("tool (relative to the faceplate): position (mm)") == 1  # the tool once, as written
+    assert "model tool transform" not in inputs and "(0.00, 0.00, 100.00)" in inputs
+    life = _html.unescape(_section(text, "lifetime"))
+    assert "failure_log_synthetic.csv (SYNTHETIC example data)" in life
+    assert "accuracy_checks_synthetic.csv (SYNTHETIC example data)" in life
+    for cap in (c for _, c in FIG_RE.findall(_section(text, "lifetime"))):
+        assert "SYNTHETIC example data" in _html.unescape(cap)
+    assert "Laplace test" in life and "HPP: no significant trend" in life
+    assert "NHPP shape β" in life and "degradation gain g" in life and "β (relative growth)" not in life
+    # R(t) of every target, each with its own calibration row
+    for name in ("compact", "medium", "extended"):
+        assert f"calibrations, “{name}” (h)" in life
 
 
 # ----------------------------------------------------------------------------- warnings
@@ -284,6 +351,64 @@ def test_measured_data_enter_the_report_in_the_tool_frame(tmp_path, capsys):
     assert "TARGET=FILE" in capsys.readouterr().err
 
 
+_ONLY = "<style>header{display:none}section{display:none}section#%s{display:block}</style></head>"
+
+
+@pytest.mark.slow
+def test_demo_report_sections_render_in_chromium(tmp_path):
+    """``make demo``'s report (python -m kinrel.cli.demo): one screenshot per section, each rendered and not blank.
+
+    The screenshots go to ``tmp_path`` (pytest keeps the last runs) and, when
+    ``KINREL_SCREENSHOTS`` names a folder, there too, for a human look.
+    """
+    from kinrel.cli import demo
+
+    exe = _chromium_or_skip()
+    path = tmp_path / "demo.html"
+    assert demo.main(["-o", str(path)]) == 0
+    text = path.read_text(encoding="utf-8")
+    ids = re.findall(r'<section id="([a-z0-9-]+)">', text)
+    assert {"summary", "inputs", "results", "map", "lifetime", "notes"} <= set(ids)
+    keep = os.environ.get("KINREL_SCREENSHOTS")
+    for sid in ids:
+        page = tmp_path / f"{sid}.html"
+        page.write_text(text.replace("</head>", _ONLY % sid, 1), encoding="utf-8")
+        shot = tmp_path / f"{sid}.png"
+        proc = _chromium(exe, f"--screenshot={shot}", "--window-size=1280,3600", page.resolve().as_uri())
+        assert shot.exists(), proc.stderr[-2000:]
+        assert _console_messages(proc.stderr) == []
+        img = matplotlib.image.imread(shot)[..., :3]
+        gray = img.mean(axis=-1)
+        assert (gray < 0.5).mean() > 5e-4, sid  # text drawn
+        used = np.flatnonzero((np.abs(gray - gray[-1, 0]) > 0.02).any(axis=1))  # rows other than the background
+        assert used.size, sid
+        n_fig = len(FIG_RE.findall(_section(text, sid)))
+        if n_fig:  # the figures are in the picture: many rows of drawn pixels
+            assert used.size > 250 * min(n_fig, 3), (sid, used.size)
+        crop = img[: min(img.shape[0], used.max() + 40)]
+        matplotlib.image.imsave(shot, crop)
+        if keep:
+            Path(keep).mkdir(parents=True, exist_ok=True)
+            shutil.copy(shot, Path(keep) / shot.name)
+
+
+def test_measured_spread_orders_of_magnitude_below_the_model_warns():
+    """Repeatability-sized measurements (~100 x below the model sigma): a warning, an inset, log variance bars."""
+    study = load_study(PLANAR)
+    t = study.targets[0]
+    run = rep.run_study(study, methods=["analytic"], cloud_samples=0)
+    sd = float(np.sqrt(np.linalg.eigvalsh(run.targets[0].distribution.position_cov).max()))
+    D = np.random.default_rng(2).normal(scale=[sd / 100, sd / 300, 0.0], size=(50, 3))
+    run = rep.run_study(study, methods=["analytic"], cloud_samples=0, measured={t.name: D})
+    text = rep.render_html(run, dpi=40)
+    import html as _html
+
+    plain = _html.unescape(text)
+    ratio = sd / float(np.sqrt(np.linalg.eigvalsh(np.cov(D, rowvar=False)).max()))
+    assert f"the model σ is {ratio:.3g} × the measured σ" in plain
+    assert plain.count("the model σ is") == 2  # under the target and in the measured-vs-model section
+
+
 @pytest.mark.slow
 def test_demo_finds_the_examples_and_writes_its_report(tmp_path, capsys):
     """``make demo`` (python -m kinrel.cli.demo) reads examples/ of the checkout and writes one report."""
@@ -294,4 +419,5 @@ def test_demo_finds_the_examples_and_writes_its_report(tmp_path, capsys):
     assert demo.main(["-o", str(out)]) == 0
     text = out.read_text(encoding="utf-8")
     assert 'id="lifetime"' in text and IMG_RE.search(text)
+    assert "<h3>Joint map</h3>" in text and "<h3>Workspace map</h3>" in text
     assert "report written to" in capsys.readouterr().out

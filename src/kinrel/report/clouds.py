@@ -30,6 +30,7 @@ from kinrel.report.style import (
     ELLIPSE_COLOR,
     MM,
     NOMINAL_COLOR,
+    OUTSIDE_COLOR,
     TOLERANCE_COLOR,
     as_samples,
     figure_axes,
@@ -40,7 +41,8 @@ from kinrel.report.style import (
     styled,
 )
 
-__all__ = ["ellipse_parameters", "tolerance_sections", "pose_cloud", "pose_cloud_3d", "pose_cloud_views"]
+__all__ = ["ellipse_parameters", "tolerance_sections", "pose_cloud", "pose_cloud_3d", "pose_cloud_views",
+           "pose_cloud_panel"]
 
 
 def _fmt_mm(v: float) -> str:
@@ -257,7 +259,7 @@ def _section_boxes(sections):
 @styled
 def pose_cloud(samples, *, plane: str = "xy", cov=None, mean=None, domain=None, confidence: float = 0.95,
                bins: int = 60, max_points: int = 20000, title: str | None = None, legend: bool = True,
-               colorbar: bool = True, ax=None) -> Figure:
+               colorbar: bool = True, inside=None, limits=None, ax=None) -> Figure:
     """Scatter of sampled position deviations in a tool-frame plane (the paper's Figures 8, 10).
 
     Parameters
@@ -280,6 +282,12 @@ def pose_cloud(samples, *, plane: str = "xy", cov=None, mean=None, domain=None, 
         At most this many points are drawn (a random subset; 0 = all).
     title : str, optional
     legend, colorbar : bool
+    inside : array_like of bool, shape (n,), optional
+        Whether each sample's pose lies in Ω (all six coordinates); the samples outside
+        are drawn on top as red crosses (``gid="outside"``).
+    limits : ((u0, u1), (v0, v1)), optional
+        Axes limits in mm (default: square limits around the data), e.g. one scale for
+        several panels.
     ax : matplotlib Axes, optional
         Draw into these axes instead of a new figure.
 
@@ -291,7 +299,17 @@ def pose_cloud(samples, *, plane: str = "xy", cov=None, mean=None, domain=None, 
     """
     i, j = plane_axes(plane)
     x = as_samples(samples)
+    n_all = x.shape[0]
+    out_mask = None
+    if inside is not None:
+        ins = np.asarray(inside, dtype=bool).reshape(-1)
+        if ins.shape != (n_all,):
+            raise KinrelError(f"inside: expected {n_all} flags, got shape {ins.shape}")
+        x = np.column_stack([x, ~ins])
     x = _thin(x, max_points)
+    if inside is not None:
+        out_mask = x[:, -1].astype(bool)
+        x = x[:, :-1]
     u, v = x[:, i] * MM, x[:, j] * MM
     fig, ax = figure_axes(ax, (5.2, 4.4))
     dens = _density(u, v, bins)
@@ -300,6 +318,11 @@ def pose_cloud(samples, *, plane: str = "xy", cov=None, mean=None, domain=None, 
                     linewidths=0, rasterized=True, zorder=2, gid="cloud")
     handles = [Line2D([], [], ls="", marker="o", ms=4, color=mpl.colormaps["viridis"](0.6),
                       label=f"samples (n = {x.shape[0]:,})")]
+    if out_mask is not None and out_mask.any():
+        ax.scatter(u[out_mask], v[out_mask], s=7, marker="x", color=OUTSIDE_COLOR, linewidths=0.6, zorder=3.6,
+                   rasterized=True, gid="outside")
+        handles.append(Line2D([], [], ls="", marker="x", ms=5, color=OUTSIDE_COLOR,
+                              label=f"outside Ω ({100 * out_mask.mean():.1f} %)"))
     sections = tolerance_sections(domain, plane)
     boxes = _section_boxes(sections)
     ell_box = []
@@ -316,7 +339,8 @@ def pose_cloud(samples, *, plane: str = "xy", cov=None, mean=None, domain=None, 
         ell_box = [np.array([[m[i] * MM - r, m[j] * MM - r], [m[i] * MM + r, m[j] * MM + r]])]
         handles.append(Line2D([], [], color=ELLIPSE_COLOR, lw=1.4,
                               label=f"{confidence:.0%} ellipse, first-order model".replace("%", " %")))
-    lims = square_limits(np.column_stack([u, v]) if u.size else np.zeros((0, 2)), boxes + ell_box)
+    lims = square_limits(np.column_stack([u, v]) if u.size else np.zeros((0, 2)), boxes + ell_box) \
+        if limits is None else limits
     handles = _draw_sections(ax, sections, plane, lims) + handles
     if ell is not None:
         ax.add_patch(ell)
@@ -445,12 +469,13 @@ def pose_cloud_3d(samples, *, cov=None, mean=None, domain=None, confidence: floa
 
 
 @styled
-def pose_cloud_views(samples, *, cov=None, mean=None, domain=None, planes: Sequence[str] = ("xy", "xz"),
+def pose_cloud_views(samples, *, cov=None, mean=None, domain=None, planes: Sequence[str] = ("xy", "xz", "yz"),
                      include_3d: bool = True, confidence: float = 0.95, max_points: int = 20000,
-                     title: str | None = None) -> Figure:
-    """One row of panels: :func:`pose_cloud` in each plane, then :func:`pose_cloud_3d`.
+                     title: str | None = None, inside=None) -> Figure:
+    """Panels of :func:`pose_cloud` in each plane, then :func:`pose_cloud_3d` (one row; 2 x 2 for four panels).
 
     Parameters are those of :func:`pose_cloud`; ``planes`` lists the tool-frame planes.
+    One colour bar (on the last plane) and one legend serve the figure.
 
     Returns
     -------
@@ -459,13 +484,14 @@ def pose_cloud_views(samples, *, cov=None, mean=None, domain=None, planes: Seque
     n = len(planes) + int(include_3d)
     if n == 0:
         raise KinrelError("planes: expected at least one plane or include_3d=True")
-    fig = new_figure((4.3 * n, 4.2))
+    rows, cols = (2, 2) if n == 4 else (1, n)  # three planes and 3-D: a 2 x 2 grid, readable at page width
+    fig = new_figure((4.3 * cols, 4.2 * rows))
     for k, pl in enumerate(planes):
-        ax = fig.add_subplot(1, n, k + 1)
+        ax = fig.add_subplot(rows, cols, k + 1)
         pose_cloud(samples, plane=pl, cov=cov, mean=mean, domain=domain, confidence=confidence,
-                   max_points=max_points, ax=ax, legend=(k == 0), colorbar=(k == len(planes) - 1))
+                   max_points=max_points, ax=ax, legend=(k == 0), colorbar=(k == len(planes) - 1), inside=inside)
     if include_3d:
-        ax3 = fig.add_subplot(1, n, n, projection="3d")
+        ax3 = fig.add_subplot(rows, cols, n, projection="3d")
         pose_cloud_3d(samples, cov=cov, mean=mean, domain=domain, confidence=confidence,
                       max_points=min(max_points or 5000, 5000), ax=ax3)
         ax3.get_legend().remove()
@@ -475,6 +501,68 @@ def pose_cloud_views(samples, *, cov=None, mean=None, domain=None, planes: Seque
         handles, labels = leg.legend_handles, [t.get_text() for t in leg.get_texts()]
         leg.remove()
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+@styled
+def pose_cloud_panel(clouds: Sequence[dict], *, domain=None, planes: Sequence[str] = ("xy", "yz"),
+                     confidence: float = 0.95, max_points: int = 6000, title: str | None = None) -> Figure:
+    """The targets side by side on one scale (the paper's Figure 8): one column per target, one row per plane.
+
+    Parameters
+    ----------
+    clouds : sequence of dict
+        Per target: ``name``, ``samples`` ((n, 3) or (n, 6), m), and optionally ``inside``
+        ((n,) bool, drawn as red crosses where False), ``reliability`` (written on the
+        panel), ``cov`` and ``mean`` (the first-order ellipse).
+    domain : Domain, optional
+        The tolerance, drawn to scale in every panel.
+    planes : sequence of {"xy", "xz", "yz"}
+    confidence : float
+    max_points : int
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Every panel of a row has the same axes limits (one scale across the targets), with
+        the text ``R = ...`` (``gid="R-label"``) when a reliability is given; one colour
+        bar and one legend for the figure.
+    """
+    if not clouds:
+        raise KinrelError("clouds: expected at least one target, got none")
+    nt, npl = len(clouds), len(planes)
+    fig = new_figure((3.1 * nt + 0.8, 3.0 * npl + 0.7))
+    sc = None
+    for r, pl in enumerate(planes):
+        i, j = plane_axes(pl)
+        pts = [as_samples(c["samples"])[:, [i, j]] * MM for c in clouds]
+        boxes = _section_boxes(tolerance_sections(domain, pl))
+        lims = square_limits(np.concatenate(pts), boxes)
+        for k, c in enumerate(clouds):
+            ax = fig.add_subplot(npl, nt, r * nt + k + 1)
+            pose_cloud(c["samples"], plane=pl, cov=c.get("cov"), mean=c.get("mean"), domain=domain,
+                       confidence=confidence, max_points=max_points, ax=ax, legend=(r == 0 and k == 0),
+                       colorbar=False, inside=c.get("inside"), limits=lims, title=f"{c['name']} — tool {pl}")
+            if c.get("reliability") is not None:
+                ax.text(0.97, 0.03, f"R = {float(c['reliability']):.4f}", transform=ax.transAxes, ha="right",
+                        va="bottom", fontsize=8, fontweight="bold", gid="R-label",
+                        bbox=dict(boxstyle="round,pad=0.2", facecolor="white", alpha=0.85, linewidth=0))
+            if k:
+                ax.set_ylabel("")
+            sc = next((coll for coll in ax.collections if coll.get_gid() == "cloud"), sc)
+    first = fig.axes[0]
+    leg = first.get_legend()
+    if leg is not None:
+        handles, labels = leg.legend_handles, [t.get_text() for t in leg.get_texts()]
+        leg.remove()
+        labels = [lab.split(" (n =")[0] if lab.startswith("samples") else lab for lab in labels]
+        labels = ["outside Ω" if lab.startswith("outside") else lab for lab in labels]
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 5), fontsize=8)
+    if sc is not None:
+        fig.colorbar(sc, ax=fig.axes, shrink=0.7, label="relative point density")
     if title:
         fig.suptitle(title)
     return fig

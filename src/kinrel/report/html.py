@@ -23,20 +23,34 @@ import numpy as np
 from kinrel import __version__
 from kinrel._core.validation import KinrelError
 from kinrel.reliability import ReliabilityResult
-from kinrel.report.clouds import pose_cloud_views
+from kinrel.report.clouds import pose_cloud_panel, pose_cloud_views
 from kinrel.report.comparison import (
+    INSET_RATIO,
     convergence,
     importance_factors,
     measured_vs_model,
     method_comparison,
+    sigma_ratio,
     variance_comparison,
 )
-from kinrel.report.lifefigs import failure_curve, reliability_over_time
-from kinrel.report.mapfigs import reliability_map
+from kinrel.report.lifefigs import failure_curve, reliability_forecasts
+from kinrel.report.mapfigs import boundary_note, reliability_map
 from kinrel.report.markup import CSS, embed_figure, esc, fmt, fmt_p, table, vec
 from kinrel.report.run import StudyRun, TargetRun, run_study
 
 __all__ = ["render_html", "build_report", "write_report"]
+
+
+class _Figures:
+    """Numbers the report's figures in the order they are embedded: "Figure k. caption"."""
+
+    def __init__(self, dpi: int):
+        self.dpi = dpi
+        self.n = 0
+
+    def __call__(self, fig, caption: str) -> str:
+        self.n += 1
+        return embed_figure(fig, f"Figure {self.n}. {caption}", self.dpi)
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -97,7 +111,6 @@ def _inputs_section(study) -> str:
     from kinrel.geometry.rotations import matrix_to_wpr
 
     m = study.model
-    tool_p, tool_w = m.tool[:3, 3], matrix_to_wpr(m.tool[:3, :3])
     base_p, base_w = m.base[:3, 3], matrix_to_wpr(m.base[:3, :3])
     rows = [
         ["robot", m.name],
@@ -106,20 +119,21 @@ def _inputs_section(study) -> str:
         ["kinematic convention", m.convention],
         ["joint convention", m.joint_convention],
     ]
-    for part in ("tool", "base"):
+    # the tool and base as the user wrote them (the model's internal transforms, e.g. the
+    # faceplate convention of a catalogue arm, are not inputs)
+    from kinrel._core.units import to_si
+
+    for part, what in (("tool", "relative to the faceplate"), ("base", "World → robot base")):
         raw = study.raw.get(part) if hasattr(study, "raw") else None
         if isinstance(raw, Mapping):
-            from kinrel._core.units import to_si
-
             si = to_si(raw, part)
-            rows.append([f"{part} position, study file (mm)", vec(si.get("position", [0, 0, 0]), 1e3, ".2f")])
-            rows.append([f"{part} W, P, R, study file (deg)", vec(si.get("wpr", [0, 0, 0]), 180 / math.pi, ".2f")])
-    rows += [
-        ["model tool transform: position (mm)", vec(tool_p, 1e3, ".2f")],
-        ["model tool transform: W, P, R (deg)", vec(tool_w, 180 / math.pi, ".2f")],
-        ["model base transform: position (mm)", vec(base_p, 1e3, ".2f")],
-        ["model base transform: W, P, R (deg)", vec(base_w, 180 / math.pi, ".2f")],
-    ]
+            rows.append([f"{part} ({what}): position (mm)", vec(si.get("position", [0, 0, 0]), 1e3, ".2f")])
+            rows.append([f"{part} ({what}): W, P, R (deg)", vec(si.get("wpr", [0, 0, 0]), 180 / math.pi, ".2f")])
+        elif part == "tool":
+            rows.append(["tool", "none: the tool point is the faceplate"])
+        elif not np.allclose(m.base, np.eye(4)):
+            rows += [["robot base (model): position (mm)", vec(base_p, 1e3, ".2f")],
+                     ["robot base (model): W, P, R (deg)", vec(base_w, 180 / math.pi, ".2f")]]
     robot = table(["field", "value"], rows)
     trows = []
     for t in study.targets:
@@ -190,7 +204,7 @@ def _summary_section(run: StudyRun, r_min) -> str:
               f"methods run: {esc(', '.join(run.methods))}. R is the probability that the tool pose lies in Ω.</p></section>")
 
 
-def _results_section(run: StudyRun, dpi: int, r_min) -> str:
+def _results_section(run: StudyRun, figs: _Figures, r_min) -> str:
     rows = []
     for t in run.targets:
         for r in t.results:
@@ -206,24 +220,43 @@ def _results_section(run: StudyRun, dpi: int, r_min) -> str:
         parts.append('<p class="muted">Time: the estimate\'s own work. Set-up: one-time costs it met, reported apart '
                      "(loading compiled code, building quadrature rules, compiling the problem for the kernels; "
                      "large for the first estimate of a run only).</p>")
-        parts.append(embed_figure(
+        parts.append(figs(
             method_comparison(run.results, r_min=r_min),
-            "Figure 1. Reliability of each target by method; error bars are 95 % confidence intervals "
-            "(methods without an interval are exact for their model or labelled approximations).", dpi))
+            "Failure probability 1 − R of each target by method on a log axis (left; bars: 95 % confidence "
+            "intervals of the sampling methods) and each sampling estimate's difference from the analytic "
+            "first-order value with its 95 % interval, in units of 10⁻³ (right: a bar that misses zero is a "
+            "first-order error the sampling resolves). Methods without an interval are exact for their model."))
         hist = [r for r in run.results if len(r.history)]
         if hist:
             analytic = [r for r in run.results if not len(r.history) and r.method == "analytic"]
-            parts.append(embed_figure(
+            parts.append(figs(
                 convergence(hist + analytic),
-                "Figure 2. Convergence of the sampling estimators: estimate with its 95 % interval "
-                "(left) and interval half-width (right) against the number of samples.", dpi))
+                "Convergence of the sampling estimators: estimate with its 95 % interval (left; with several "
+                "targets as the difference from each target's analytic R, ×10⁻³) and interval half-width "
+                "(right) against the number of samples N, one marker per checkpoint of the stopping rule; each "
+                "target has one colour, its analytic value is the dashed line of that colour; dotted grey: the "
+                "N^-1/2 slope, drawn below the data."))
+        clouds = [t for t in run.targets if t.cloud is not None]
+        if len(clouds) > 1:
+            spatial = any(bool(np.ptp(t.cloud[:, 2]) > 1e-12) for t in clouds)
+            data = [{"name": t.name, "samples": t.cloud, "inside": t.cloud_inside, "cov": t.distribution.cov,
+                     "mean": t.distribution.mean,
+                     "reliability": None if _primary(run, t) is None else _primary(run, t).reliability}
+                    for t in clouds]
+            parts.append(figs(
+                pose_cloud_panel(data, domain=run.study.tolerance, planes=("xy", "yz") if spatial else ("xy",)),
+                f"Pose clouds of all targets side by side on one scale per row (the paper's Figure 8): "
+                f"{clouds[0].cloud.shape[0]:,} exact-kinematics samples per target in the nominal tool frame (mm), "
+                "coloured by point density; red crosses: samples whose pose is outside Ω (position or "
+                "orientation); green: tolerance section; black: 95 % ellipse of the first-order model; R of the "
+                "primary estimator on each panel."))
     else:
         parts.append('<p class="muted">No estimator produced a result (see the warnings).</p>')
     parts.append("</section>")
     return "".join(parts)
 
 
-def _target_section(run: StudyRun, t: TargetRun, k: int, dpi: int) -> str:
+def _target_section(run: StudyRun, t: TargetRun, k: int, figs: _Figures) -> str:
     d = t.distribution
     ps = d.position_sigma * 1e3
     os_ = d.orientation_sigma * 180 / math.pi
@@ -248,93 +281,234 @@ def _target_section(run: StudyRun, t: TargetRun, k: int, dpi: int) -> str:
     if t.cloud is not None:
         spatial = bool(np.ptp(t.cloud[:, 2]) > 1e-12)  # a planar arm has no z spread: one plane, no 3-D view
         views = pose_cloud_views(t.cloud, cov=d.cov, mean=d.mean, domain=run.study.tolerance,
-                                 planes=("xy", "xz") if spatial else ("xy",), include_3d=spatial)
-        parts.append(embed_figure(
+                                 planes=("xy", "xz", "yz") if spatial else ("xy",), include_3d=spatial,
+                                 inside=t.cloud_inside)
+        parts.append(figs(
             views,
-            f"Pose cloud at “{t.name}”: {t.cloud.shape[0]:,} samples of the {t.cloud_source}, coloured "
-            "by point density; green: tolerance section to scale; black: 95 % ellipse (ellipsoid) of the "
-            "first-order model; cross: nominal pose. Tool-frame axes in mm.", dpi))
+            f"Pose cloud at “{t.name}”: {t.cloud.shape[0]:,} samples of the {t.cloud_source} in the tool xy, xz "
+            "and yz planes and in 3-D, coloured by point density (one colour bar); red crosses: samples outside "
+            "Ω; green: tolerance section to scale; black: 95 % ellipse (ellipsoid) of the first-order model; "
+            "plus: nominal pose. Tool-frame axes in mm; each panel has its own scale (the side-by-side figure of "
+            "section 2 has one)."))
     try:
         imp = d.importance()
-        parts.append(embed_figure(
+        parts.append(figs(
             importance_factors(imp),
             f"Importance factors at “{t.name}”: each parameter's share of the first-order position and "
-            "orientation variance (negative: a correlation that cancels variance).", dpi))
+            "orientation variance (negative: a correlation that cancels variance)."))
     except KinrelError:
         pass
     meas = run.measured.get(t.name)
     if meas is not None:
-        parts.append(embed_figure(measured_vs_model(meas, d.position_cov, model_mean=d.mean[:3]),
-                                  f"Measured vs model error ellipse at “{t.name}” (tool xy plane, mm).", dpi))
+        ratio = sigma_ratio(meas, d.position_cov)
+        if ratio > INSET_RATIO or ratio < 1 / INSET_RATIO:
+            parts.append('<div class="warnings"><ul><li>' + esc(_scale_warning(t.name, ratio)) + "</li></ul></div>")
+        parts.append(figs(measured_vs_model(meas, d.position_cov, model_mean=d.mean[:3]),
+                          f"Measured vs model error ellipse at “{t.name}” (tool xy plane, mm); the measured "
+                          "deviations are taken from their own mean, so their centre is the nominal by "
+                          "construction. When the two differ by more than a factor "
+                          f"{INSET_RATIO:g} an inset zooms on the smaller."))
     parts.append("</section>")
     return "".join(parts)
 
 
-def _measurement_section(run: StudyRun, dpi: int) -> str:
+def _scale_warning(name: str, ratio: float) -> str:
+    """The warning for a measured spread orders of magnitude from the model's."""
+    return (f"{name}: the model σ is {ratio:.3g} × the measured σ: the measurements (a repeatability set?) and "
+            "the model (accuracy over the error model) describe different things; compare like with like before "
+            "drawing conclusions")
+
+
+def _measurement_section(run: StudyRun, figs: _Figures) -> str:
     if not run.measured:
         return ""
     names = [t.name for t in run.targets if t.name in run.measured]
     tr = {t.name: t for t in run.targets}
     fig = variance_comparison([run.measured[n][:, :3] for n in names], [tr[n].distribution.position_cov for n in names],
                               names)
-    return ('<section id="measurement"><h2>Measured vs model</h2>'
-            + embed_figure(fig, "Variances of measured and model position errors per target and tool axis (mm²).", dpi)
+    warn = [_scale_warning(n, r) for n in names for r in [sigma_ratio(run.measured[n], tr[n].distribution.position_cov)]
+            if r > INSET_RATIO or r < 1 / INSET_RATIO]
+    wl = ('<div class="warnings"><ul>' + "".join(f"<li>{esc(w)}</li>" for w in warn) + "</ul></div>") if warn else ""
+    return ('<section id="measurement"><h2>Measured vs model</h2>' + wl
+            + figs(fig, "Variances of measured and model position errors per target and tool axis (mm², log axis: "
+                        "the two may differ by orders of magnitude).")
             + "</section>")
 
 
-def _map_section(run: StudyRun, dpi: int, r_min) -> str:
-    m = run.reliability_map
-    if m is None:
-        return ""
-    from kinrel.study.maps import map_settings
+def _tolerance_short(study) -> str:
+    """Ω in one line for figure titles, e.g. "cylinder r = 1 mm, h = 2 mm; angle_box ±(3, 3, 3) deg"."""
+    names = {"radius": "r", "height": "h", "delta": "±", "half_widths": "±", "max_tilt": "tilt ≤", "max_angle": "angle ≤"}
+    parts: dict[str, list[str]] = {}
+    for _part, typ, fld, val, unit in _tolerance_rows(study.tolerance.to_dict()):
+        if fld in ("axis", "convention", "mode", "rotation", "side"):
+            continue
+        key = names.get(fld, fld + " =")
+        parts.setdefault(typ, []).append(f"{key}{'' if key.endswith('±') else ' '}{val} {unit}".strip())
+    return "; ".join(f"{t} {', '.join(v)}" for t, v in parts.items())
 
-    if r_min is None:
-        r_min = map_settings(run.study).get("r_min")
+
+def _plane_overlays(m, keep, scale=1e3):
+    """Circles and boxes of a keep-out cut by a horizontal plane map, in the map's (u, v) mm."""
+    meta = m.metadata
+    o = np.asarray(meta.get("origin", [0, 0, 0]), float)
+    A = np.asarray(meta.get("plane_axes", [[1, 0, 0], [0, 1, 0]]), float)
+    circles, boxes = [], []
+    if keep is None or abs(np.cross(A[0], A[1])[2]) < 1 - 1e-9:
+        return circles, boxes  # not a horizontal plane: no outline (the cells still carry the exclusion)
+    if keep.column_axis is not None:
+        c = np.asarray(keep.column_axis) - o
+        circles.append((float(c @ A[0]) * scale, float(c @ A[1]) * scale, keep.column_radius * scale,
+                        "robot column about J1 (no tool point above it)"))
+    for b in keep.boxes:
+        lo, hi = np.asarray(b.lower), np.asarray(b.upper)
+        if lo[2] <= o[2] <= hi[2]:
+            corners = np.array([[lo[0], lo[1], o[2]], [hi[0], hi[1], o[2]]]) - o
+            u, v = corners @ A[0] * scale, corners @ A[1] * scale
+            boxes.append(((min(u), min(v)), (max(u), max(v)), f"keep-out box “{b.name}”"))
+    return circles, boxes
+
+
+def _axis_label(vec3, name) -> str:
+    v = np.asarray(vec3, float)
+    for k, ax in enumerate("XYZ"):
+        e = np.zeros(3)
+        e[k] = 1
+        if np.allclose(v, e):
+            return f"World {ax} (mm)"
+        if np.allclose(v, -e):
+            return f"−World {ax} (mm)"
+    return f"{name} along {vec(v, 1.0, '.3g')} (mm)"
+
+
+def _one_map(run: StudyRun, m, figs: _Figures, r_min, keep) -> str:
+    from kinrel.geometry.rotations import matrix_to_wpr
+
+    study = run.study
+    tol = _tolerance_short(study)
+    excluded = None if m.excluded is None else np.asarray(m.excluded).T
+    # arrays are (n0, n1) with axis 0 the first coordinate: the first coordinate on x (θ2 / World X)
+    R, mask = m.reliability.T, ~m.reachable.T
     if m.kind == "joints":
-        x, y = np.degrees(m.axes[1]), np.degrees(m.axes[0])
-        xl, yl = f"{m.axis_names[1]} (deg)", f"{m.axis_names[0]} (deg)"
+        x, y = np.degrees(m.axes[0]), np.degrees(m.axes[1])
+        xl, yl = f"θ{m.axis_names[0][1:]} = {m.axis_names[0]} (deg)", f"θ{m.axis_names[1][1:]} = {m.axis_names[1]} (deg)"
+        js = [int(j) for j in m.metadata.get("joints", [2, 3])]
+        q = np.degrees(np.asarray(m.metadata.get("q_ref"), float))
+        fixed = ", ".join(f"J{k + 1} = {q[k]:.0f}°" for k in range(q.size) if k + 1 not in js)
+        ref = map_reference(study)
+        title = f"Joint map at “{ref}”: {fixed}\nΩ: {tol}"
+        fig = reliability_map(x, y, R, mask=mask, excluded=excluded, xlabel=xl, ylabel=yl, r_min=r_min, title=title)
+        what = ("two-joint map (the paper's Figure 9, as a colour map), the other joints fixed at the reference "
+                f"target “{ref}”; grey hatched cells leave the joint limits")
     else:
-        x, y = m.axes[1] * 1e3, m.axes[0] * 1e3
-        xl, yl = f"{m.axis_names[1]} (mm)", f"{m.axis_names[0]} (mm)"
-    # arrays are (n0, n1) with axis 0 the first coordinate: rows = y
-    fig = reliability_map(x, y, m.reliability, mask=~m.reachable, xlabel=xl, ylabel=yl, r_min=r_min)
+        meta = m.metadata
+        o = np.asarray(meta.get("origin"), float)
+        A = np.asarray(meta.get("plane_axes"), float)
+        w = matrix_to_wpr(np.asarray(meta.get("rotation"), float))
+        x, y = m.axes[0] * 1e3, m.axes[1] * 1e3
+        xl, yl = _axis_label(A[0], "u"), _axis_label(A[1], "v")
+        horizontal = abs(np.cross(A[0], A[1])[2]) > 1 - 1e-9
+        plane = (f"plane z = {o[2] * 1e3:.0f} mm (top view, World X right, Y up)" if horizontal
+                 else f"plane through {vec(o, 1e3, '.0f')} mm")
+        title = (f"Workspace map, {plane}\ntool W, P, R = {vec(w, 180 / math.pi, '.0f')}°; Ω: {tol}")
+        circles, boxes = _plane_overlays(m, keep)
+        fig = reliability_map(x, y, R, mask=mask, excluded=excluded, xlabel=xl, ylabel=yl, r_min=r_min, title=title,
+                              equal_aspect=True, circles=circles, boxes=boxes)
+        what = (f"workspace map (the paper's Figure 17) over the {plane}; every cell takes its most reliable IK "
+                "branch that stays out of the keep-out; grey hatched cells have no IK solution")
     summ = m.summary(r_min)
     rows = [["cells (reachable)", f"{summ['cells']} ({summ['reachable']})"], ["method", m.method]]
+    if m.excluded is not None:
+        rows.append(["excluded by the keep-out", f"{int(np.sum(m.excluded))}"])
     if summ["reachable"]:
-        rows += [["best R", f"{summ['best']['reliability']:.6f}"], ["worst R", f"{summ['worst']['reliability']:.6f}"]]
+        b = summ["best"]
+        i, j = b["index"]
+        Z = np.ma.array(R, mask=mask | ~np.isfinite(R))
+        note = boundary_note(Z, j, i)
+        where = (f"θ = {vec(np.degrees(b['q']), 1.0, '.1f')}°" if m.kind == "joints"
+                 else f"World {vec(b['position'], 1e3, '.0f')} mm")
+        rows += [["best R", f"{b['reliability']:.6f} at {where}" + (f" — {note}: a boundary value" if note else "")],
+                 ["worst R", f"{summ['worst']['reliability']:.6f}"]]
     if "region" in summ:
         rows.append([f"cells with R ≥ {r_min:g}", f"{summ['region']['cells']} "
                      f"({100 * summ['region']['fraction_of_reachable']:.1f} % of reachable)"])
-    what = "two-joint reliability surface (paper Figure 9)" if m.kind == "joints" else "workspace map (paper Figure 17)"
-    return ('<section id="map"><h2>Reliability map</h2>' + table(["map", "value"], rows)
-            + embed_figure(fig, f"First-order R over the {what}; grey hatched cells are unreachable (joint limits / no "
-                                "IK solution). `kinrel map` computes it at full size, Monte-Carlo corrected on request.", dpi)
+    ko = "" if keep is None else f" Pale red cells are excluded by the keep-out ({keep.describe()})."
+    return (f'<h3>{"Joint map" if m.kind == "joints" else "Workspace map"}</h3>' + table(["map", "value"], rows)
+            + figs(fig, f"First-order R over the {what}.{ko} Orange dot: the highest R (labelled when it lies on the "
+                        "grid's edge or beside an excluded cell, where the optimum may lie beyond; the star then "
+                        "marks the best interior cell); black dot: the lowest R. `kinrel map` computes the map at "
+                        "full size, Monte-Carlo corrected on request."))
+
+
+def map_reference(study) -> str:
+    """Name of the target whose joints a joint map keeps fixed (``[map] reference``, default the first)."""
+    from kinrel.study.maps import map_settings
+
+    return str(map_settings(study).get("reference", study.targets[0].name))
+
+
+def _map_section(run: StudyRun, figs: _Figures, r_min) -> str:
+    maps = run.maps or ((run.reliability_map,) if run.reliability_map is not None else ())
+    if not maps:
+        return ""
+    from kinrel.study.maps import map_keep_out, map_settings
+
+    if r_min is None:
+        r_min = map_settings(run.study).get("r_min")
+    keep = map_keep_out(run.study)
+    return ('<section id="map"><h2>Reliability maps</h2>' + "".join(_one_map(run, m, figs, r_min, keep) for m in maps)
             + "</section>")
 
 
-def _lifetime_section(run: StudyRun, dpi: int) -> str:
+def _lifetime_section(run: StudyRun, figs: _Figures) -> str:
     life = run.lifetime
     if life is None:
         return ""
     parts = ['<section id="lifetime"><h2>Failures and degradation</h2>']
+    data = ", ".join(life.sources)
+    if data:
+        parts.append(f'<p class="muted">Life data: {esc(data)}.</p>')
+    synthetic = " (SYNTHETIC example data)" if any("SYNTHETIC" in x for x in life.sources) else ""
     if life.power_law is not None:
         f = life.power_law
+        verdict = ""
+        if life.trend is not None:
+            tr = life.trend
+            verdict = ("HPP: no significant trend, a constant failure rate is not rejected" if tr.p_value >= 0.05
+                       else f"NHPP: significant {tr.direction} trend")
         rows = [["failures", life.failure_log.n_failures], ["observed until (h)", f"{f.end_time:.1f}"],
-                ["β (shape)", f"{f.beta:.3f}"], ["β 95 % interval", vec(f.beta_ci, 1.0, ".3f")],
+                ["NHPP shape β", f"{f.beta:.3f}"], [f"β {f.confidence:.0%} interval".replace("%", " %"),
+                                                     vec(f.beta_ci, 1.0, ".3f")],
                 ["λ (failures / h^β)", f"{f.lam:.4g}"]]
+        if life.trend is not None:
+            rows += [[f"{life.trend.name} (U, p)", f"U = {life.trend.statistic:.2f}, p = {life.trend.p_value:.3f}"],
+                     ["model", verdict]]
         parts.append(table(["power-law NHPP (Crow-AMSAA)", "value"], rows, num=(1,)))
-        parts.append(embed_figure(failure_curve(life.nhpp), "Cumulative failures with the fitted power-law NHPP "
-                                                              "N(t) = λ t^β, and the binned failure intensity with u(t).",
-                                  dpi))
+        lo, hi = f.beta_ci
+        cap = (f"Cumulative failures{synthetic} with the fitted power-law NHPP N(t) = λ t^β (β = {f.beta:.2f}, 95 % "
+               f"interval [{lo:.2f}, {hi:.2f}])")
+        if life.trend is not None:
+            cap += (f"; the {life.trend.name} gives p = {life.trend.p_value:.2f}: {verdict}"
+                    + (" — β > 1 here is not evidence of wear-out" if life.trend.p_value >= 0.05 and f.beta > 1 else ""))
+        cap += ". Right: the observed intensity in bins of equal failure counts (the last bin ends at the end of " \
+               "observation) with the fitted u(t)."
+        parts.append(figs(failure_curve(life.nhpp, fit=f, trend=life.trend), cap))
     if life.reliability is not None:
-        rows = [["target (lowest R)", life.target], ["β (relative growth)", "as given in the study" if life.degradation_fit is None
-                 else f"{life.degradation_fit.relative_gain:.3f} (fitted)"],
-                ["R_min", "—" if life.r_min is None else f"{life.r_min:g}"],
-                ["calibrations (h)", ", ".join(f"{c:.0f}" for c in life.calibrations) or "none needed"]]
+        g = "as given in the study" if life.degradation_fit is None else f"{life.degradation_fit.relative_gain:.3f} (fitted)"
+        if life.gain_se:
+            g += f" ± {life.gain_se:.2g} (standard error)"
+        rows = [["degradation gain g (Σq(t) = Σq(0)(1 + g Φ(t)))", g],
+                ["R_min", "—" if life.r_min is None else f"{life.r_min:g}"]]
+        for fc in life.forecasts:
+            rows.append([f"calibrations, “{fc['name']}” (h)",
+                         ", ".join(f"{c:.0f}" for c in fc["calibrations"]) or "none needed"])
         parts.append(table(["degradation", "value"], rows))
-        parts.append(embed_figure(
-            reliability_over_time(life.times, life.reliability, calibrations=life.calibrations, r_min=life.r_min),
-            f"First-order R(t) at “{life.target}” as Σq grows, with the calibration resets that keep R ≥ R_min.", dpi))
+        band = " with its 95 % forecast band (from the standard error of g)" if life.gain_se else ""
+        parts.append(figs(
+            reliability_forecasts(life.forecasts, r_min=life.r_min),
+            f"First-order R(t) of every target as Σq grows{synthetic}{band}; dotted lines in a target's colour: "
+            "the calibration times of its own plan (each resets Σq so that R stays ≥ R_min). The plan follows the "
+            "central curve: where the band's lower edge dips below R_min before a calibration, a plan on the lower "
+            "bound would calibrate earlier."))
     for n in life.notes:
         parts.append(f'<p class="muted">{esc(n)}</p>')
     parts.append("</section>")
@@ -417,13 +591,14 @@ def render_html(run: StudyRun, *, dpi: int = 110, r_min: float | None = None, ti
     now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     nav = [("summary", "Summary"), ("inputs", "Inputs"), ("results", "Results")]
     nav += [(f"target-{k}", t.name) for k, t in enumerate(run.targets)]
-    if run.reliability_map is not None:
-        nav.append(("map", "Map"))
+    if run.reliability_map is not None or run.maps:
+        nav.append(("map", "Maps"))
     if run.measured:
         nav.append(("measurement", "Measured"))
     if run.lifetime is not None:
         nav.append(("lifetime", "Failures"))
     nav.append(("notes", "Notes"))
+    figs = _Figures(dpi)
     body = [
         f"<header><h1>{esc(title)}</h1><p>{esc(study.description)}</p>",
         f"<p>Study file <code>{esc(study.source)}</code> · robot {esc(study.model.name)} · "
@@ -431,9 +606,9 @@ def render_html(run: StudyRun, *, dpi: int = 110, r_min: float | None = None, ti
         "<nav>" + "".join(f'<a href="#{esc(a)}">{esc(b)}</a>' for a, b in nav) + "</nav></header><main>",
         _summary_section(run, r_min),
         _inputs_section(study),
-        _results_section(run, dpi, r_min),
-        "".join(_target_section(run, t, k, dpi) for k, t in enumerate(run.targets)),
-        _numbered([_map_section(run, dpi, r_min), _measurement_section(run, dpi), _lifetime_section(run, dpi),
+        _results_section(run, figs, r_min),
+        "".join(_target_section(run, t, k, figs) for k, t in enumerate(run.targets)),
+        _numbered([_map_section(run, figs, r_min), _measurement_section(run, figs), _lifetime_section(run, figs),
                    _notes_section(run)], 4),
         f"</main><footer>kinrel {esc(__version__)} · Python {esc(platform.python_version())} · "
         "R = P(pose deviation ∈ Ω) · lengths in mm, angles in deg</footer>",

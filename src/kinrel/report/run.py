@@ -38,6 +38,7 @@ __all__ = [
     "available_methods",
     "default_methods",
     "pose_cloud_samples",
+    "pose_cloud_with_membership",
     "measured_deviations",
     "run_study",
 ]
@@ -71,6 +72,8 @@ class TargetRun:
         Sampled exact pose deviations (m, rad; nominal tool frame) for the figures.
     cloud_source : str
         How the cloud was produced.
+    cloud_inside : (n,) bool or None
+        Whether each cloud sample's pose lies in Ω.
     singularity : dict
         ``sigma_min``, ``condition``, and for FANUC arms ``elbow_deg``, ``wrist_deg``,
         ``shoulder_m``.
@@ -84,6 +87,7 @@ class TargetRun:
     cloud_source: str
     singularity: Mapping[str, float]
     warnings: tuple[str, ...] = ()
+    cloud_inside: np.ndarray | None = None
 
     @property
     def name(self) -> str:
@@ -92,7 +96,12 @@ class TargetRun:
 
 @dataclass(frozen=True, eq=False)
 class LifetimeData:
-    """Optional life data: a failure log with its NHPP fit, accuracy checks with R(t)."""
+    """Optional life data: a failure log with its NHPP fit and trend test, accuracy checks with R(t).
+
+    ``times``, ``reliability``, ``calibrations`` and ``target`` are those of the lowest-R
+    target; ``forecasts`` holds every target's R(t) with its forecast band and its own
+    calibration plan (dicts with ``name, times, reliability, lower, upper, calibrations``).
+    """
 
     failure_log: Any = None
     power_law: Any = None
@@ -105,6 +114,10 @@ class LifetimeData:
     r_min: float | None = None
     target: str | None = None
     notes: tuple[str, ...] = ()
+    trend: Any = None
+    forecasts: tuple[dict, ...] = ()
+    gain_se: float | None = None
+    sources: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,6 +138,10 @@ class StudyRun:
     lifetime : LifetimeData or None
     measured : dict
         Target name -> measured position deviations (n, 3) (m), if given.
+    reliability_map : ReliabilityMap or None
+        The map of the ``[map]`` section's ``type`` (the first of ``maps``).
+    maps : tuple of ReliabilityMap
+        The report's maps: the joint map and the workspace (plane) map of ``[map]``.
     """
 
     study: Any
@@ -136,6 +153,7 @@ class StudyRun:
     lifetime: LifetimeData | None = None
     measured: Mapping[str, np.ndarray] = field(default_factory=dict)
     reliability_map: Any = None
+    maps: tuple = ()
 
     @property
     def results(self) -> list[ReliabilityResult]:
@@ -223,6 +241,14 @@ def pose_cloud_samples(problem: Problem, n: int = 4000, seed: int | None = 0) ->
     return np.asarray(x, dtype=float), "exact kinematics (Monte Carlo engine)"
 
 
+def pose_cloud_with_membership(problem: Problem, n: int = 4000, seed: int | None = 0):
+    """:func:`pose_cloud_samples` and whether each sample lies in Ω: ``(x (n, 6), inside (n,) bool, source)``."""
+    from kinrel.reliability.montecarlo import sample_deviations
+
+    x, inside = sample_deviations(problem, int(n), seed)
+    return np.asarray(x, dtype=float), np.asarray(inside, dtype=bool), "exact kinematics (Monte Carlo engine)"
+
+
 # ----------------------------------------------------------------------------- checks
 def _singularity(model, q) -> dict:
     from kinrel.geometry.kinematics import condition_number, singularity_distances
@@ -273,58 +299,95 @@ def _interval_warnings(r: ReliabilityResult, opts: Mapping[str, Any]) -> list[st
 
 
 # ----------------------------------------------------------------------------- lifetime
+def _label(path) -> str:
+    """The file's name, with "(synthetic)" when its header or name says it is synthetic example data."""
+    if not isinstance(path, (str, Path)):
+        return ""
+    p = Path(path)
+    synthetic = "synthetic" in p.name.lower()
+    try:
+        with open(p, encoding="utf-8") as fh:
+            head = "".join(fh.readline() for _ in range(3))
+        synthetic |= "SYNTHETIC" in head.upper()
+    except OSError:
+        pass
+    return p.name + (" (SYNTHETIC example data)" if synthetic else "")
+
+
 def _lifetime(study, targets: Sequence[TargetRun], failure_log, accuracy_checks, r_min, horizon) -> LifetimeData:
-    from kinrel import lifetime as dg
     from kinrel import lifetime as lt
 
     notes: list[str] = []
-    log = fit = nhpp = checks = dfit = times = rel = None
+    log = fit = nhpp = checks = dfit = times = rel = trend = None
     cals: tuple[float, ...] = ()
     target = None
+    forecasts: list[dict] = []
+    sources = [s for s in (_label(failure_log), _label(accuracy_checks)) if s]
+    gain_se = None
     if failure_log is not None:
         log = lt.read_failure_log(failure_log) if isinstance(failure_log, (str, Path)) else failure_log
         fit = lt.fit_power_law(log)
         nhpp = lt.nhpp_plot_data(log, fit)
+        trend = lt.laplace_test(log)
     spec = None
     if accuracy_checks is None and "degradation" in study.raw:
         from kinrel.study.forecast import degradation_spec
 
         spec = degradation_spec(study)
+        if isinstance(study.raw["degradation"], Mapping) and study.raw["degradation"].get("accuracy_checks"):
+            src = Path(study.source).parent / str(study.raw["degradation"]["accuracy_checks"])
+            sources.append(_label(src))
     if accuracy_checks is not None or spec is not None:
+        from kinrel.lifetime.planning import forecast_reliability
         from kinrel.study import covariance_reliability
 
         if spec is not None:
             dfit = spec.fit
-            model = dg.CovarianceDegradation(study.errors.covariance, spec.gain, spec.shape, spec.scale,
+            gain_se = spec.gain_se
+            model = lt.CovarianceDegradation(study.errors.covariance, spec.gain, spec.shape, spec.scale,
                                              gamma=spec.gamma, reset=spec.reset)
             r_min = spec.r_min if r_min is None else r_min
             horizon = spec.horizon if horizon is None else horizon
             notes.append(f"Degradation from the study's [degradation] section: Φ(t) a Weibull CDF with k = {spec.shape:g}, "
-                         f"η = {spec.scale:g} h; gain β = {spec.gain:.4g} ({spec.source}); calibration keeps "
-                         f"γ = {spec.gamma:g} of Σq ({spec.reset} reset).")
+                         f"η = {spec.scale:g} h; degradation gain g = {spec.gain:.4g} ± {spec.gain_se:.2g} "
+                         f"({spec.source}); calibration keeps γ = {spec.gamma:g} of Σq ({spec.reset} reset).")
         else:
-            checks = dg.read_accuracy_checks(accuracy_checks) if isinstance(accuracy_checks, (str, Path)) else accuracy_checks
-            pre = dg.PAPER_DEGRADATION
-            dfit = dg.fit_degradation(checks.hours, checks.values, model="weibull", shape=pre.shape, scale=pre.scale)
+            checks = lt.read_accuracy_checks(accuracy_checks) if isinstance(accuracy_checks, (str, Path)) else accuracy_checks
+            pre = lt.PAPER_DEGRADATION
+            dfit = lt.fit_degradation(checks.hours, checks.values, model="weibull", shape=pre.shape, scale=pre.scale)
+            gain_se = float(dfit.relative_gain_se)
             notes.append(f"Degradation shape Φ(t): Weibull CDF with k = {pre.shape:g}, η = {pre.scale:g} h (the paper's "
-                         f"preset); gain β fitted to the accuracy checks; calibration keeps γ = {pre.gamma:g} of Σq.")
+                         f"preset); degradation gain g fitted to the accuracy checks; calibration keeps γ = {pre.gamma:g} "
+                         "of Σq.")
             model = dfit.to_model(study.errors.covariance, gamma=pre.gamma)
+        end = float(horizon) if horizon else max(3.0 * float(checks.hours.max()), 1.0)
         worst = min(targets, key=lambda t: min((r.reliability for r in t.results), default=1.0))
         target = worst.name
-        reliability = covariance_reliability(study.tolerance, worst.distribution.jacobian, worst.distribution.mean)
-
-        end = float(horizon) if horizon else max(3.0 * float(checks.hours.max()), 1.0)
-        if r_min is not None:
-            try:
-                sched = dg.recalibration_schedule(model, reliability, float(r_min), horizon=end, n_scan=60,
-                                                  vectorized=True)
-                cals = tuple(float(c) for c in sched.times)
-            except KinrelError as exc:
-                notes.append(f"No calibration plan: {exc}")
-        times = np.linspace(0.0, end, 241)
-        times = np.unique(np.concatenate([times, np.array(cals), np.array(cals) - 1e-6 * end]).clip(0, end))
-        rel = dg.reliability_curve(model, reliability, times, cals, vectorized=True)
-    return LifetimeData(log, fit, nhpp, checks, dfit, times, rel, cals, r_min, target, tuple(notes))
+        for t in targets:
+            reliability = covariance_reliability(study.tolerance, t.distribution.jacobian, t.distribution.mean)
+            tc: tuple[float, ...] = ()
+            if r_min is not None:
+                try:
+                    sched = lt.recalibration_schedule(model, reliability, float(r_min), horizon=end, n_scan=60,
+                                                      vectorized=True)
+                    tc = tuple(float(c) for c in sched.times)
+                except KinrelError as exc:
+                    notes.append(f"{t.name}: no calibration plan: {exc}")
+            tt = np.linspace(0.0, end, 241)
+            tt = np.unique(np.concatenate([tt, np.array(tc), np.array(tc) - 1e-6 * end]).clip(0, end))
+            if gain_se:
+                fc = forecast_reliability(model, reliability, tt, gain_se=float(gain_se), calibrations=tc,
+                                          vectorized=True)
+                r_t, lo, hi = fc.reliability, fc.lower, fc.upper
+            else:
+                r_t = lt.reliability_curve(model, reliability, tt, tc, vectorized=True)
+                lo = hi = None
+            forecasts.append({"name": t.name, "times": tt, "reliability": r_t, "lower": lo, "upper": hi,
+                              "calibrations": tc})
+            if t is worst:
+                times, rel, cals = tt, r_t, tc
+    return LifetimeData(log, fit, nhpp, checks, dfit, times, rel, cals, r_min, target, tuple(notes), trend,
+                        tuple(forecasts), gain_se, tuple(sources))
 
 
 def measured_deviations(study, target: str, path, *, columns=None) -> np.ndarray:
@@ -393,8 +456,9 @@ def run_study(
     measured : mapping target name -> array (n, 3), optional
         Measured position deviations (m, nominal tool frame) to compare with the model.
     map_size : int
-        When the study has a ``[map]`` section, its analytic map is drawn on a grid of at
-        most ``map_size`` x ``map_size`` cells (0: no map).
+        When the study has a ``[map]`` section, its analytic joint map and workspace
+        (plane) map are drawn on grids of at most ``map_size`` x ``map_size`` cells, with the
+        keep-out of ``[map.keep_out]`` (0: no map).
     progress : callable, optional
         Called with ``{"label", "fraction"}`` dicts.
 
@@ -442,12 +506,12 @@ def run_study(
             done += 1
         sing = _singularity(study.model, p.q)
         tw = _singularity_warnings(sing) + _agreement_warnings(results) + tw
-        cloud, source = None, "none"
+        cloud, inside, source = None, None, "none"
         if cloud_samples:
             report(f"{p.name}: pose cloud")
-            cloud, source = pose_cloud_samples(p, cloud_samples, 1 if seed is None else seed)
+            cloud, inside, source = pose_cloud_with_membership(p, cloud_samples, 1 if seed is None else seed)
             done += 1
-        out.append(TargetRun(p, p.first_order, tuple(results), cloud, source, sing, tuple(tw)))
+        out.append(TargetRun(p, p.first_order, tuple(results), cloud, source, sing, tuple(tw), inside))
     life = None
     if failure_log is not None or accuracy_checks is not None or "degradation" in study.raw:
         report("life data", 0.0)
@@ -456,12 +520,22 @@ def run_study(
     for k, v in (measured or {}).items():
         study.target(k)
         meas[str(k)] = np.asarray(v, dtype=float)
-    rmap = None
+    maps = []
     if map_size and "map" in study.raw:
-        from kinrel.study.maps import map_settings, study_map
+        from kinrel.study.maps import map_keep_out, map_settings, study_map
 
-        report("reliability map", 0.0)
-        size = [min(int(n), int(map_size)) for n in map_settings(study).get("size", [map_size, map_size])]
-        rmap = study_map(study, size=size, method="analytic")
-    return StudyRun(study, tuple(out), methods, options, time.perf_counter() - t_start, tuple(warn), life, meas, rmap)
+        cfg = map_settings(study)
+        size = [min(int(n), int(map_size)) for n in cfg.get("size", [map_size, map_size])]
+        first = cfg.get("type", "joints")
+        keep = map_keep_out(study)
+        for kind in (first, "plane" if first == "joints" else "joints"):
+            report(f"reliability map ({kind})", 0.0)
+            try:
+                maps.append(study_map(study, kind=kind, size=size, method="analytic", keep_out=keep))
+            except KinrelError as exc:
+                if kind == first:
+                    raise
+                warn.append(f"the {kind} map of [map] was not drawn: {exc}")
+    return StudyRun(study, tuple(out), methods, options, time.perf_counter() - t_start, tuple(warn), life, meas,
+                    maps[0] if maps else None, tuple(maps))
 

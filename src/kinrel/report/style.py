@@ -42,6 +42,7 @@ TOLERANCE_COLOR = "#009E73"
 NOMINAL_COLOR = "#D55E00"
 ELLIPSE_COLOR = "#000000"
 UNREACHABLE_COLOR = "0.82"
+OUTSIDE_COLOR = "#C0172B"
 
 #: rcParams applied while a figure is drawn.
 STYLE = {
