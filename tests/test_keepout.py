@@ -181,3 +181,18 @@ def test_column_top_below_the_floor_is_refused():
     with pytest.raises(KinrelError, match=r"map\.keep_out\.column_top_mm: expected above the floor"):
         parse_study(_raw_with_keep_out({"floor_mm": 200}), source=str(DEMO))
     assert robot_keep_out(study.model, column=False, floor=0.2).column_axis is None
+
+
+def test_excluded_cells_reach_the_csv_and_npz(tmp_path):
+    import pandas as pd
+
+    from kinrel.study.maps import study_map
+    from kinrel.workspace import ReliabilityMap
+
+    m = study_map(load_study(DEMO), kind="plane", size=[9, 9])
+    m.to_csv(tmp_path / "m.csv")
+    df = pd.read_csv(tmp_path / "m.csv", comment="#")
+    np.testing.assert_array_equal(df["keep_out"].to_numpy().reshape(9, 9), m.excluded.astype(int))
+    assert df["keep_out"].sum() > 0 and not (df["keep_out"] & df["reachable"]).any()
+    m.to_npz(tmp_path / "m.npz")
+    np.testing.assert_array_equal(ReliabilityMap.from_npz(tmp_path / "m.npz").excluded, m.excluded)

@@ -215,6 +215,9 @@ def convergence(results: Iterable, *, title: str | None = None, relative: bool |
                     zorder=3)
             ax.fill_between(h[:, 0], (h[:, 2] - off) * f, (h[:, 3] - off) * f, color=color, alpha=0.2, linewidth=0,
                             zorder=2)
+            if h.shape[0] == 1:  # one checkpoint (a fixed sample count): a band of one point is invisible
+                ax.errorbar(h[:, 0], (h[:, 1] - off) * f, yerr=[(h[:, 1] - h[:, 2]) * f, (h[:, 3] - h[:, 1]) * f],
+                            fmt="none", ecolor=color, capsize=4, zorder=3)
             ax2.plot(h[:, 0], 0.5 * (h[:, 3] - h[:, 2]), color=color, lw=1.4, marker="o", ms=3.5, label=lab, zorder=3)
             hw = 0.5 * float(h[-1, 3] - h[-1, 2])
             if h[-1, 0] > 0 and hw > 0 and (guide is None or hw < guide[1]):
@@ -366,7 +369,7 @@ def measured_vs_model(measured, model_cov, *, plane: str = "xy", model_mean=None
     ratio = sigma_ratio(X, M)
     if ratio > INSET_RATIO or ratio < 1.0 / INSET_RATIO:
         # the smaller ellipse is invisible at this scale: an inset around the measured points
-        ins = ax.inset_axes([0.58, 0.04, 0.4, 0.4])
+        ins = ax.inset_axes([1.08, 0.3, 0.5, 0.5])  # beside the axes, over nothing
         for (c, w, h, ang, color, ls, gid) in ells:
             ins.add_patch(Ellipse(c, w, h, angle=ang, facecolor="none", edgecolor=color, lw=1.2, ls=ls))
         ins.scatter(X[:, i] * MM, X[:, j] * MM, s=5, color=OKABE_ITO[5], alpha=0.7, linewidths=0)

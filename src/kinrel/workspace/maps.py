@@ -253,7 +253,8 @@ class ReliabilityMap:
                  "orientation_reliability", "limiting", "condition_number", "sigma_min", "elbow_rad", "wrist_rad",
                  "shoulder_m", "position_sigma_max_m", "orientation_sigma_max_rad"]
                 + [f"position_sigma_{a}_m" for a in "xyz"] + [f"orientation_sigma_{a}_rad" for a in "xyz"]
-                + ["branch"] + (["angle_rad"] if self.angle is not None else []) + [f"q{k + 1}_rad" for k in range(n)]
+                + ["branch"] + (["angle_rad"] if self.angle is not None else [])
+                + (["keep_out"] if self.excluded is not None else []) + [f"q{k + 1}_rad" for k in range(n)]
                 + [f"{a}_m" for a in "xyz"])
 
     def to_csv(self, path) -> None:
@@ -283,6 +284,7 @@ class ReliabilityMap:
                     row += [g(v) for v in self.position_sigma[i, j]] + [g(v) for v in self.orientation_sigma[i, j]]
                     row += [self.branch_labels[b] if b >= 0 and self.branch_labels else ""]
                     row += [] if self.angle is None else [g(self.angle[i, j])]
+                    row += [] if self.excluded is None else [int(self.excluded[i, j])]
                     row += [g(v) for v in self.q[i, j]] + [g(v) for v in self.position[i, j]]
                     w.writerow(row)
 
