@@ -196,3 +196,16 @@ def test_excluded_cells_reach_the_csv_and_npz(tmp_path):
     assert df["keep_out"].sum() > 0 and not (df["keep_out"] & df["reachable"]).any()
     m.to_npz(tmp_path / "m.npz")
     np.testing.assert_array_equal(ReliabilityMap.from_npz(tmp_path / "m.npz").excluded, m.excluded)
+
+
+def test_the_documented_keep_out_fragment_parses():
+    import re
+    import tomllib
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "study-files.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"```text\n(\[map\.keep_out\].*?)```", doc, flags=re.S)
+    keep = tomllib.loads(block)["map"]["keep_out"]
+    study = parse_study(_raw_with_keep_out(keep), source=str(DEMO))
+    k = parse_keep_out(study.raw["map"]["keep_out"], study.model)
+    assert k.floor == pytest.approx(-0.33) and [b.name for b in k.boxes] == ["feeder"]
+    assert k.column_radius == pytest.approx(0.15) and k.link_radius == pytest.approx(0.05)
