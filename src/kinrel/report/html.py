@@ -554,7 +554,8 @@ def _notes_section(run: StudyRun) -> str:
                      "notes"], rows, num=(4, 5, 6))
             + (f'<p class="muted">Pose clouds: {esc("; ".join(clouds))}. Ellipses: χ²₂(0.95) contours of the first-order '
                "covariance in each plane; ellipsoid: χ²₃(0.95).</p>" if clouds else "")
-            + f'<p class="muted">Total run time {run.elapsed_s:.2f} s.</p></section>')
+            + f'<p class="muted">Computations (estimators, clouds, life data, maps) {run.elapsed_s:.2f} s; '
+              "the figures are drawn after.</p></section>")
 
 
 def _numbered(sections: Sequence[str], start: int) -> str:
