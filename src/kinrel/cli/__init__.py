@@ -19,6 +19,7 @@ _COMMANDS = (
     "fk",
     "ik",
     "assess",
+    "sensitivity",
     "map",
     "best",
     "trajectory",

@@ -25,6 +25,9 @@ into a :class:`BatchChain` (:func:`compile_errors` is its one-cell case);
 any blocks of samples of any cells, bit-identical to the single-problem estimators for
 the same stream key; :func:`cell_deviations` the exact pose deviations of given parameter
 draws at every cell.
+
+:func:`sobol_indices` (:mod:`.sensitivity`): first-order and total Sobol' indices of the
+failure indicator per group of error sources (pick-freeze on the exact kernels).
 """
 from kinrel._core.lazy import attach
 
@@ -38,4 +41,5 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "kinrel.reliability.montecarlo.rare": ["directional_is", "subset"],
     "kinrel.reliability.montecarlo.design_point": ["form", "sorm"],
     "kinrel.reliability.montecarlo.automatic": ["auto"],
+    "kinrel.reliability.montecarlo.sensitivity": ["SobolResult", "parameter_groups", "sobol_indices"],
 })
