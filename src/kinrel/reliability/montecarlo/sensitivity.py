@@ -212,8 +212,10 @@ def parameter_groups(errors: ErrorModel, groups: str | Mapping[str, Sequence[str
     """
     names = errors.names
     pos = {n: i for i, n in enumerate(names)}
+    out: list[tuple[str, tuple[int, ...]]]
     if groups is None or isinstance(groups, str):
-        kind = check_choice("sources" if groups is None else groups, "groups", GROUPINGS)
+        kind = "sources" if groups is None else groups
+        check_choice(kind, "groups", GROUPINGS)
         if kind == "parameters":
             out = [(n, (i,)) for i, n in enumerate(names)]
         else:
