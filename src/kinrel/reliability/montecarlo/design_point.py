@@ -4,15 +4,26 @@ The limit state is the domain margin ``g(z)`` of the exact pose at parameters
 ``e = T(z)`` (``z`` independent standard normals; Cholesky + copula as in the kernels),
 ``g > 0`` inside. Because the pose must stay *inside* Omega, failure surrounds the origin
 and there are usually several design points (e.g. both ends of the major axis of the
-position scatter). The search starts from both signs of every principal direction of the
-first-order map and from random directions; each start is projected radially onto
-``g = 0`` and refined by HL-RF steps, each again projected onto the surface. Distinct
-design points (angle > 5 deg) are reported with beta, the point in parameter units and
-the importance factors alpha^2.
+position scatter, or a ring of them around a prism-shaped tolerance). The search starts
+from both signs of every principal direction of the first-order map and from random
+directions; each start is projected radially onto ``g = 0`` and refined by HL-RF steps,
+each again projected onto the surface. Then, for up to :data:`MIRROR_ROUNDS` rounds, it
+starts again from the *mirror images* of each new design point u*: ``-u*``, u* with one
+of its largest coordinates reflected, and the bisectors between u* and its neighbouring
+design points (a symmetric failure region has its design points in mirror pairs; random
+starts alone found 7 of 10 on a symmetric case), at most
+``max(MIRROR_MIN_BUDGET, 2 x the other starts)`` of them. Distinct design points (angle > 5 deg)
+are reported with beta, the point in parameter units and the importance factors alpha^2;
+``details["starts"]`` counts the principal, random and mirrored starts.
 
 ``form``: ``p_f = Phi(-beta_min)`` (single point) and the series-system sum over the
-distinct points; ``sorm`` adds Breitung's and Tvedt's curvature corrections from the
-finite-difference Hessian. Both are flagged ``exact=False`` with a warning; when several
+distinct points; ``sorm`` corrects each point's term for the curvatures kappa_i of the
+limit state (finite-difference Hessian): Tvedt's three-term formula where it is defined,
+else Breitung's ``Phi(-beta) prod (1 + beta kappa_i)^-1/2`` (the notes say at which
+points), else — no correction defined, ``1 + beta kappa_i <= 0``, as for a tolerance that
+wraps around the nominal pose — that point's FORM term with a :class:`~kinrel.KinrelWarning`
+(``details["design_points"][i]["sorm_formula"]`` says which; Hohenbichler's variant is
+reported beside them). Both are flagged ``exact=False`` with a warning; when several
 design points of comparable beta lie on opposite sides the result says that a single
 design point does not apply.
 
@@ -98,6 +109,94 @@ def _hessian(cp: Compiled, z: np.ndarray, h: float) -> np.ndarray:
     return H
 
 
+#: Rounds of the mirrored search (each starts from the mirror images of the points the last one found).
+MIRROR_ROUNDS = 3
+#: Coordinates reflected one at a time to make the mirrored starts of a design point (its largest ones).
+MIRROR_COORDINATES = 3
+#: Mirrored starts at most: this, or twice the principal and random starts if more.
+MIRROR_MIN_BUDGET = 32
+_SAME = math.cos(math.radians(5))  # two directions within 5 deg are the same start / design point
+
+
+def _search(cp: Compiled, u: np.ndarray, rmax: float, h: float, max_iter: int) -> tuple[np.ndarray | None, int]:
+    """HL-RF from the radial root along unit ``u``, each step projected back onto g = 0: (point or None, evaluations)."""
+    k = cp.k
+    r = _ray_root(cp, u, rmax)
+    nev = 201
+    if r is None:
+        return None, nev
+    z = r * u
+    for _ in range(max_iter):
+        gr = _grad(cp, z, h)
+        nev += 2 * k
+        gz = _g(cp, z)[0]
+        ng = np.linalg.norm(gr)
+        if ng == 0:
+            break
+        zn = ((gr @ z - gz) / ng**2) * gr
+        nz = np.linalg.norm(zn)
+        if nz == 0:
+            break
+        rr = _ray_root(cp, zn / nz, rmax)
+        nev += 201
+        if rr is None:
+            break
+        zn = rr * zn / nz
+        done = np.linalg.norm(zn - z) < 1e-7 * (1 + np.linalg.norm(z))
+        z = zn
+        if done:
+            break
+    return z, nev
+
+
+def _same_direction(a: np.ndarray, b: np.ndarray) -> bool:
+    na, nb_ = np.linalg.norm(a), np.linalg.norm(b)
+    if na == 0 or nb_ == 0:
+        return bool(na == nb_)
+    return bool(np.dot(a, b) / (na * nb_) >= _SAME)
+
+
+def _distinct(found: list[np.ndarray]) -> list[np.ndarray]:
+    """The points of ``found`` more than 5 deg apart, nearest first."""
+    pts: list[np.ndarray] = []
+    for z in sorted(found, key=np.linalg.norm):
+        b = np.linalg.norm(z)
+        if b == 0:
+            pts.append(z)
+            continue
+        if all(np.dot(z, p) / (b * np.linalg.norm(p) + 1e-300) < _SAME for p in pts):
+            pts.append(z)
+    return pts
+
+
+def _mirrors(new: list[np.ndarray], pts: list[np.ndarray]) -> list[np.ndarray]:
+    """Start directions from design points, most telling first: the mirror image -u of each new
+    one; its reflections in its largest coordinates (one sign flipped at a time); the bisectors
+    between it and the other points not opposite to it (the gaps between neighbouring points)."""
+    mirror, reflect, bisect = [], [], []
+    for z in new:
+        b = np.linalg.norm(z)
+        if b == 0:
+            continue
+        u = z / b
+        mirror.append(-u)
+        big = np.argsort(-np.abs(u), kind="stable")[:MIRROR_COORDINATES]
+        for i in big:
+            if abs(u[i]) > 0.2 * abs(u[big[0]]):
+                v = u.copy()
+                v[i] = -v[i]
+                reflect.append(v)
+        for p in pts:
+            nb_ = np.linalg.norm(p)
+            if nb_ == 0 or _same_direction(p, z):
+                continue
+            c = np.dot(u, p / nb_)
+            if c > -0.5:
+                w = u + p / nb_
+                bisect.append(w / np.linalg.norm(w))
+    return mirror + reflect + bisect
+
+
 def _design_points(cp: Compiled, problem: Problem, *, starts: int, rng: np.random.Generator, max_iter: int = 50):
     k = cp.k
     rmax = float(stats.chi.isf(1e-300, k)) if k < 200 else 60.0
@@ -110,47 +209,43 @@ def _design_points(cp: Compiled, problem: Problem, *, starts: int, rng: np.rando
     _, s, Vt = np.linalg.svd(A / sc, full_matrices=False)
     dirs = [v for v, sv in zip(Vt, s) if sv > 1e-12 * s[0]]
     dirs = dirs + [-v for v in dirs]
+    n_principal = len(dirs)
     for _ in range(starts):
         v = rng.standard_normal(k)
         dirs.append(v / np.linalg.norm(v))
-    found, nev = [], 0
     h = 1e-4
-    for u in dirs:
-        r = _ray_root(cp, u, rmax)
-        nev += 201
-        if r is None:
-            continue
-        z = r * u
-        for _ in range(max_iter):
-            gr = _grad(cp, z, h)
-            nev += 2 * k
-            gz = _g(cp, z)[0]
-            ng = np.linalg.norm(gr)
-            if ng == 0:
+    found: list[np.ndarray] = []
+    tried: list[np.ndarray] = []
+    seen: list[np.ndarray] = []
+    nev = 0
+    n_mirrored = 0
+    queue = dirs
+    # a symmetric failure region has its design points in mirror pairs (and often in rings
+    # around the nominal pose): after the first round, search again from the mirror images,
+    # reflections and bisectors of the points found, until a round finds nothing new or the
+    # mirrored starts reach their budget (a continuum of design points, e.g. a sphere about
+    # the nominal pose with isotropic errors, would otherwise never end)
+    budget = max(MIRROR_MIN_BUDGET, 2 * len(dirs))
+    for rnd in range(MIRROR_ROUNDS + 1):
+        for u in queue:
+            if rnd > 0 and n_mirrored >= budget:
                 break
-            zn = ((gr @ z - gz) / ng**2) * gr
-            nz = np.linalg.norm(zn)
-            if nz == 0:
-                break
-            rr = _ray_root(cp, zn / nz, rmax)
-            nev += 201
-            if rr is None:
-                break
-            zn = rr * zn / nz
-            done = np.linalg.norm(zn - z) < 1e-7 * (1 + np.linalg.norm(z))
-            z = zn
-            if done:
-                break
-        found.append(z)
-    pts = []
-    for z in sorted(found, key=np.linalg.norm):
-        b = np.linalg.norm(z)
-        if b == 0:
-            pts.append(z)
-            continue
-        if all(np.dot(z, p) / (b * np.linalg.norm(p) + 1e-300) < math.cos(math.radians(5)) for p in pts):
-            pts.append(z)
-    return pts, nev, h
+            if any(_same_direction(u, t) for t in tried):
+                continue
+            tried.append(u)
+            n_mirrored += rnd > 0
+            z, ne = _search(cp, u, rmax, h, max_iter)
+            nev += ne
+            if z is not None:
+                found.append(z)
+        pts = _distinct(found)
+        new = [p for p in pts if not any(_same_direction(p, q) for q in seen)]
+        if not new or rnd == MIRROR_ROUNDS or n_mirrored >= budget:
+            break
+        seen.extend(new)
+        queue = _mirrors(new, pts)
+    starts_used = {"principal": n_principal, "random": int(starts), "mirrored": n_mirrored}
+    return _distinct(found), nev, h, starts_used
 
 
 def _params_at(problem: Problem, z: np.ndarray) -> np.ndarray:
@@ -163,16 +258,47 @@ def _params_at(problem: Problem, z: np.ndarray) -> np.ndarray:
     return out + em.means
 
 
-def _tvedt(beta: float, kap: np.ndarray) -> tuple[float, float]:
-    phi = stats.norm.pdf(beta)
-    Phi_ = stats.norm.cdf(-beta)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a1 = Phi_ * np.prod((1 + beta * kap) ** -0.5)
-        a2 = (beta * Phi_ - phi) * (np.prod((1 + beta * kap) ** -0.5) - np.prod((1 + (beta + 1) * kap) ** -0.5))
-        a3 = (beta + 1) * (beta * Phi_ - phi) * (
-            np.prod((1 + beta * kap) ** -0.5) - np.real(np.prod((1 + (beta + 1j) * kap + 0j) ** -0.5))
-        )
-    return float(a1), float(a1 + a2 + a3)
+#: 1 + beta * kappa (or 1 + (beta + 1) kappa for Tvedt's second term) at or below this counts as zero:
+#: the formula is undefined there. It is far above the error of the finite-difference curvatures
+#: (~1e-6 relative) and keeps each factor (1 + beta kappa)^-1/2 below ~32.
+SORM_TOL = 1e-3
+
+
+def _sorm_formulas(beta: float, kap: np.ndarray) -> dict[str, float | None]:
+    """Breitung's, Hohenbichler's and Tvedt's second-order p_f at one design point (None: undefined).
+
+    Breitung ``Phi(-b) prod (1 + b k_i)^-1/2`` needs every ``1 + b k_i > 0``; Hohenbichler
+    (Breitung with ``b`` replaced by ``phi(b) / Phi(-b)`` in the product) every
+    ``1 + psi k_i > 0``; Tvedt's three terms also ``1 + (b + 1) k_i > 0``. A value outside
+    [0, 1] or not finite counts as undefined.
+    """
+    phi = float(stats.norm.pdf(beta))
+    Phi_ = float(stats.norm.cdf(-beta))
+    psi = phi / Phi_ if Phi_ > 0 else beta
+
+    def ok(v: float | None) -> float | None:
+        return v if v is not None and math.isfinite(v) and 0.0 <= v <= 1.0 else None
+
+    def prod(t: float) -> float | None:
+        f = 1 + t * kap
+        return float(np.prod(f ** -0.5)) if np.all(f > SORM_TOL) else None
+
+    pb, ph, p1 = prod(beta), prod(psi), prod(beta + 1)
+    out: dict[str, float | None] = {"breitung": ok(None if pb is None else Phi_ * pb),
+                                    "hohenbichler": ok(None if ph is None else Phi_ * ph), "tvedt": None}
+    if pb is not None and p1 is not None:
+        pc = np.real(np.prod((1 + (beta + 1j) * kap) ** -0.5))
+        c = beta * Phi_ - phi
+        out["tvedt"] = ok(Phi_ * pb + c * (pb - p1) + (beta + 1) * c * (pb - pc))
+    return out
+
+
+def _list(ix: list[int]) -> str:
+    return ", ".join(str(i) for i in ix)
+
+
+#: The SORM value of a design point: the first defined formula in this order.
+SORM_ORDER = ("tvedt", "breitung")
 
 
 def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None, max_iter: int) -> ReliabilityResult:
@@ -184,7 +310,7 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
     _, entropy = seed_key(seed)
     cp = compiled(problem)  # set-up: the estimator wrapper takes it out of elapsed_s
     rng = np.random.default_rng(np.random.SeedSequence(entropy))
-    pts, nev, h = _design_points(cp, problem, starts=int(starts), rng=rng, max_iter=int(max_iter))
+    pts, nev, h, starts_used = _design_points(cp, problem, starts=int(starts), rng=rng, max_iter=int(max_iter))
     method = "sorm" if second_order else "form"
     warns = [f"{method}: an APPROXIMATION (not the exact-kinematics probability); use 'is', 'subset' or 'mc' for an interval"]
     names = problem.errors.names
@@ -195,6 +321,7 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
         pf = 0.0
         warns.append(f"{method}: no failure point found within the search radius; p_f below ~1e-300")
     dps: list[dict[str, Any]] = []
+    notes: list[str] = []
     for z in pts:
         beta = float(np.linalg.norm(z))
         gr = _grad(cp, z, h)
@@ -214,14 +341,12 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
             T = Q[:, 1:]
             kap = np.linalg.eigvalsh(T.T @ H @ T) / np.linalg.norm(gr)
             dp["curvatures"] = kap.tolist()
-            if np.any(1 + beta * kap <= 0):
-                dp["pf_breitung"] = float("nan")
-                dp["pf_tvedt"] = float("nan")
-                warns.append(f"{method}: a curvature makes 1 + beta*kappa <= 0 at a design point (beta = {beta:.3g}); "
-                             "SORM does not apply there")
-            else:
-                b_, t_ = _tvedt(beta, kap)
-                dp["pf_breitung"], dp["pf_tvedt"] = b_, t_
+            formulas = _sorm_formulas(beta, kap)
+            for name, v in formulas.items():
+                dp[f"pf_{name}"] = math.nan if v is None else v
+            used = next((f for f in SORM_ORDER if formulas[f] is not None), None)
+            dp["sorm_formula"] = used or "form"
+            dp["pf_sorm"] = dp["pf_form"] if used is None else formulas[used]
         dps.append(dp)
     betas = np.array([d["beta"] for d in dps])
     single_ok = True
@@ -232,16 +357,28 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
             single_ok = False
             warns.append(
                 f"{method}: a single design point does not apply: {len(close)} design points of comparable beta "
-                f"({', '.join(f'{betas[i]:.3g}' for i in close)}) lie on opposite sides of the nominal pose (the failure "
+                f"({', '.join(f'{betas[i]:.3g}' for i in close[:8])}{', ...' if len(close) > 8 else ''}) lie on opposite sides of the nominal pose (the failure "
                 "region surrounds it); the single-point value underestimates p_f"
             )
     if dps:
         pf_single = dps[0]["pf_form"]
         pf_sum = float(sum(d["pf_form"] for d in dps))
         if second_order:
-            vals = [d["pf_tvedt"] for d in dps]
-            pf = float(np.nansum(vals)) if not all(np.isnan(vals)) else pf_sum
-            pf_breit = float(np.nansum([d["pf_breitung"] for d in dps]))
+            pf = float(sum(d["pf_sorm"] for d in dps))
+            used_by = {f: [i + 1 for i, d in enumerate(dps) if d["sorm_formula"] == f] for f in (*SORM_ORDER, "form")}
+            if used_by["breitung"]:
+                notes.append(f"sorm: Tvedt's correction is undefined (a curvature makes 1 + (beta + 1) kappa <= 0) at "
+                             f"design point(s) {_list(used_by['breitung'])}; Breitung's formula is used there")
+            if used_by["form"]:
+                bad = used_by["form"]
+                warns.append(
+                    f"sorm: no curvature correction is defined at design point(s) {_list(bad)} (a curvature makes "
+                    "1 + beta kappa <= 0: the limit state bends around the nominal pose, as a tolerance centred on it "
+                    f"does); their FORM value is used, so p_f is {'the FORM value' if len(bad) == len(dps) else 'partly FORM'}"
+                    ", which underestimates a failure region that surrounds the nominal pose; use 'is' or 'subset'")
+            formula = "Tvedt" if not used_by["breitung"] and not used_by["form"] else ", ".join(
+                f"{name} at {_list(v)}" for name, v in (("Tvedt", used_by["tvedt"]), ("Breitung", used_by["breitung"]),
+                                                        ("FORM", used_by["form"])) if v)
         else:
             pf = pf_sum
     for w in warns:
@@ -251,14 +388,18 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
         "beta": float(betas[0]) if dps else math.inf,
         "single_design_point_applies": single_ok,
         "model_evaluations": nev,
-        "approximation": "SORM (Tvedt), sum over design points" if second_order else "FORM, sum over design points",
+        "approximation": (f"SORM ({formula}), sum over design points" if second_order and dps else
+                          "SORM, sum over design points" if second_order else "FORM, sum over design points"),
+        "starts": starts_used,
         "seed_entropy": entropy,
     }
     if dps:
         details["pf_single_point"] = pf_single
         details["pf_series_sum"] = pf_sum
         if second_order:
-            details["pf_breitung_sum"] = pf_breit
+            for name in ("breitung", "hohenbichler", "tvedt"):  # each formula's sum where it is defined at every point
+                vals = [d[f"pf_{name}"] for d in dps]
+                details[f"pf_{name}_sum"] = None if any(math.isnan(v) for v in vals) else float(sum(vals))
     details.update(first_order_details(problem, 1 - pf, None))
     return ReliabilityResult(
         method=method,
@@ -270,7 +411,7 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
         exact=False,
         model="exact kinematics (FORM/SORM approximation)",
         target=problem.name,
-        notes=(f"{method.upper()} approximation in the whitened parameter space; {len(dps)} design point(s)",),
+        notes=(f"{method.upper()} approximation in the whitened parameter space; {len(dps)} design point(s)", *notes),
         warnings=tuple(warns),
         details=details,
     )
@@ -283,7 +424,7 @@ _PARAMETERS = """
     problem : Problem
     starts : int
         Random start directions of the design-point search, besides both signs of every
-        principal direction of the first-order map (>= 0; 8).
+        principal direction of the first-order map and the mirrored starts (>= 0; 8).
     seed : int or None
         Seed of the random starts (None: fresh entropy, recorded in
         ``details["seed_entropy"]``).
@@ -311,4 +452,5 @@ def sorm(problem: Problem, *, starts: int = 8, seed: int | None = 0, max_iter: i
 
 
 form.__doc__ = "FORM: beta, design point(s), importance factors; p_f summed over design points." + _PARAMETERS
-sorm.__doc__ = "SORM: FORM plus Breitung's and Tvedt's curvature corrections (Tvedt reported)." + _PARAMETERS
+sorm.__doc__ = ("SORM: FORM plus the curvature correction per design point (Tvedt; Breitung where Tvedt is "
+                "undefined; FORM with a warning where neither is)." + _PARAMETERS)
