@@ -357,8 +357,8 @@ def _approx(problem: Problem, second_order: bool, starts: int, seed: int | None,
             single_ok = False
             warns.append(
                 f"{method}: a single design point does not apply: {len(close)} design points of comparable beta "
-                f"({', '.join(f'{betas[i]:.3g}' for i in close[:8])}{', ...' if len(close) > 8 else ''}) lie on opposite sides of the nominal pose (the failure "
-                "region surrounds it); the single-point value underestimates p_f"
+                f"({', '.join(f'{betas[i]:.3g}' for i in close[:8])}{', ...' if len(close) > 8 else ''}) lie on opposite "
+                "sides of the nominal pose (the failure region surrounds it); the single-point value underestimates p_f"
             )
     if dps:
         pf_single = dps[0]["pf_form"]
