@@ -83,9 +83,8 @@ def test_sorm_uses_breitung_where_tvedt_is_undefined():
     assert any("Breitung's formula is used" in n for n in s.notes)
     # the far side (beta = r + c) is a stationary point where no correction is defined: FORM, with a warning
     far = [d for d in s.details["design_points"] if d["sorm_formula"] == "form"]
-    assert all(abs(d["beta"] - (r + c)) < 1e-6 for d in far)
-    if far:
-        assert any("no curvature correction is defined" in w for w in warns)
+    assert len(far) == 1 and abs(far[0]["beta"] - (r + c)) < 1e-6
+    assert any("no curvature correction is defined at design point(s) 2" in w for w in warns)
     exact = stats.ncx2.sf(r * r, 3, c * c)
     f, _ = _quiet(p, "form", seed=1)
     assert abs(s.failure_probability - exact) < abs(f.failure_probability - exact)
