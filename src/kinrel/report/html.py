@@ -37,6 +37,7 @@ from kinrel.report.lifefigs import failure_curve, reliability_forecasts
 from kinrel.report.mapfigs import boundary_note, reliability_map
 from kinrel.report.markup import CSS, embed_figure, esc, fmt, fmt_p, table, vec
 from kinrel.report.run import StudyRun, TargetRun, run_study
+from kinrel.report.sensitivity import sensitivity_indices
 
 __all__ = ["render_html", "build_report", "write_report"]
 
@@ -250,6 +251,15 @@ def _results_section(run: StudyRun, figs: _Figures, r_min) -> str:
                 "coloured by point density; red crosses: samples whose pose is outside Ω (position or "
                 "orientation); green: tolerance section; black: 95 % ellipse of the first-order model; R of the "
                 "primary estimator on each panel."))
+        sobol = [t.sensitivity for t in run.targets if t.sensitivity is not None]
+        if sobol:
+            parts.append(figs(
+                sensitivity_indices(sobol),
+                "Which error source to tighten: per target, each group of error sources' share of the first-order "
+                "position and orientation variance (the linear model) beside its Sobol' first-order and total "
+                "indices of the failure indicator (exact kinematics, Monte Carlo pick-freeze with "
+                f"N = {sobol[0].samples:,} rows; bars: {sobol[0].confidence:.0%} intervals). First order: the failure variance the source "
+                "explains alone; total: including its interactions with the others."))
     else:
         parts.append('<p class="muted">No estimator produced a result (see the warnings).</p>')
     parts.append("</section>")

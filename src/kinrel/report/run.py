@@ -74,6 +74,8 @@ class TargetRun:
         How the cloud was produced.
     cloud_inside : (n,) bool or None
         Whether each cloud sample's pose lies in Ω.
+    sensitivity : SobolResult or None
+        Sobol' indices of failure per error source (exact Monte Carlo), if computed.
     singularity : dict
         ``sigma_min``, ``condition``, and for FANUC arms ``elbow_deg``, ``wrist_deg``,
         ``shoulder_m``.
@@ -88,6 +90,7 @@ class TargetRun:
     singularity: Mapping[str, float]
     warnings: tuple[str, ...] = ()
     cloud_inside: np.ndarray | None = None
+    sensitivity: Any = None
 
     @property
     def name(self) -> str:
@@ -299,6 +302,21 @@ def _interval_warnings(r: ReliabilityResult, opts: Mapping[str, Any]) -> list[st
 
 
 # ----------------------------------------------------------------------------- lifetime
+def _sensitivity(p: Problem, n: int, seed: int | None) -> tuple[Any, list[str]]:
+    """Sobol' indices of a target (None when they do not apply) and the warnings to show."""
+    import warnings as _warnings
+
+    from kinrel.reliability.montecarlo import sobol_indices
+
+    with _warnings.catch_warnings():  # their warnings are in the result; the report shows them once
+        _warnings.simplefilter("ignore")
+        try:
+            r = sobol_indices(p, n=int(n), seed=seed)
+        except KinrelError as exc:  # e.g. correlations across error sources: no figure, say why
+            return None, [f"Sobol' indices not computed: {exc}"]
+    return r, [f"Sobol' indices: {w}" for w in r.warnings]
+
+
 def _label(path) -> str:
     """The file's name, with "(synthetic)" when its header or name says it is synthetic example data."""
     if not isinstance(path, (str, Path)):
@@ -426,6 +444,7 @@ def run_study(
     horizon: float | None = None,
     measured: Mapping[str, Any] | None = None,
     map_size: int = 80,
+    sensitivity_samples: int = 20_000,
     progress: Progress | None = None,
 ) -> StudyRun:
     """Run the estimators a report shows on every target of a study.
@@ -459,6 +478,10 @@ def run_study(
         When the study has a ``[map]`` section, its analytic joint map and workspace
         (plane) map are drawn on grids of at most ``map_size`` x ``map_size`` cells, with the
         keep-out of ``[map.keep_out]`` (0: no map).
+    sensitivity_samples : int
+        Rows N of the Sobol' pick-freeze matrices per target
+        (:func:`kinrel.reliability.montecarlo.sobol_indices`: N (G + 2) exact evaluations for G
+        error sources; 0: no sensitivity figure).
     progress : callable, optional
         Called with ``{"label", "fraction"}`` dicts.
 
@@ -477,7 +500,7 @@ def run_study(
     run_methods = [m for m in methods if m in avail]
     options = {m: _method_options(study, m, samples, seed) for m in methods}
     probs = problems(study, target)
-    steps = max(1, len(probs) * (len(run_methods) + (1 if cloud_samples else 0)))
+    steps = max(1, len(probs) * (len(run_methods) + (1 if cloud_samples else 0) + (1 if sensitivity_samples else 0)))
     done = 0
 
     def report(label, frac=0.0):
@@ -511,7 +534,13 @@ def run_study(
             report(f"{p.name}: pose cloud")
             cloud, inside, source = pose_cloud_with_membership(p, cloud_samples, 1 if seed is None else seed)
             done += 1
-        out.append(TargetRun(p, p.first_order, tuple(results), cloud, source, sing, tuple(tw), inside))
+        sobol = None
+        if sensitivity_samples:
+            report(f"{p.name}: Sobol' indices")
+            sobol, sw = _sensitivity(p, sensitivity_samples, seed)
+            tw += sw
+            done += 1
+        out.append(TargetRun(p, p.first_order, tuple(results), cloud, source, sing, tuple(tw), inside, sobol))
     life = None
     if failure_log is not None or accuracy_checks is not None or "degradation" in study.raw:
         report("life data", 0.0)
