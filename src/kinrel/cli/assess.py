@@ -78,7 +78,8 @@ def run(args) -> int:
             print(f"      note: {note}")
         base = r.details.get("baselines") or {}
         if "worst_case" in base and base["worst_case"].get("reliability") is not None:
-            print(f"      baseline: worst-case +-3 sigma stack-up R = {base['worst_case']['reliability']:g} (approximation)")
+            print(f"      baseline: worst-case +-3 sigma stack-up R = {base['worst_case']['reliability']:g} (the paper's "
+                  "deterministic check, not a probability: 1 if all parameters at 3 sigma at once stay in tolerance, else 0)")
         if "joint_clearance" in base:
             jc = base["joint_clearance"]
             ci = f" [{jc['ci'][0]:.6f}, {jc['ci'][1]:.6f}]" if jc.get("ci") else ""

@@ -87,7 +87,8 @@ def recommend_model(log: FailureLog, *, alpha: float = 0.05, confidence: float =
             pass
     if not tests:
         raise KinrelError(f"failure log {log.source}: expected at least 2 failures for trend tests, "
-                          f"got {log.n_failures}")
+                          f"got {log.n_failures} (one failure shows no trend; collect more of the log, or give the end of "
+                          f"observation as a last censored row)")
     pl = None
     try:
         pl = fit_power_law(t, end, confidence=confidence)

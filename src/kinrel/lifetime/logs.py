@@ -104,7 +104,7 @@ class FailureLog:
             raise KinrelError(f"{where}: expected at least one event, got none")
         if not failure.any():
             raise KinrelError(f"{where}: type: expected at least one failure, got "
-                              f"{n} censored row(s) and no failures")
+                              f"{n} censored row(s) and no failures (a failure row's type is failure, f, fail or failed)")
         for i in range(n):
             h = hours[i]
             if h < 0 or (failure[i] and h == 0):
@@ -133,7 +133,8 @@ class FailureLog:
                     i, j = idx[bad[0] + 1], idx[bad[0]]
                     raise KinrelError(
                         f"{where}: line {lines[i]}: date: expected dates in order in a repairable log, "
-                        f"got {d[bad[0] + 1]} after {d[bad[0]]} (line {lines[j]})")
+                        f"got {d[bad[0] + 1]} after {d[bad[0]]} (line {lines[j]}); correct the date, or drop the date column; "
+                        f"{_LIVES_WAY_OUT}")
         object.__setattr__(self, "hours", hours)
         object.__setattr__(self, "failure", failure)
         object.__setattr__(self, "accuracy", accuracy & failure)
@@ -178,7 +179,8 @@ class FailureLog:
         """
         if not self.accuracy.any():
             raise KinrelError(f"failure log {self.source}: accuracy: expected at least one failure "
-                              "flagged as affecting accuracy, got none")
+                              "flagged as affecting accuracy, got none (set the 'accuracy' column to true on those rows, "
+                              "or drop --accuracy-only)")
         if self.kind == "lives":
             return FailureLog(self.hours, self.accuracy, self.accuracy, self.dates, "lives",
                               self.lines, self.source)
@@ -195,7 +197,8 @@ class FailureLog:
         """A repairable log observed until ``end_hours`` (>= the last failure): its failures
         plus, when later than the last failure, a censored end row."""
         if self.kind != "repairable":
-            raise KinrelError("end_time: only a repairable log has an end of observation")
+            raise KinrelError("end_time: only a repairable log has an end of observation, got a lives log "
+                              "(leave out the end time, or read one system's log as kind='repairable')")
         end = float(end_hours)
         last = float(self.failure_hours.max())
         if not end >= last:

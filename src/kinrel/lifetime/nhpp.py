@@ -62,7 +62,7 @@ def _from_log(source, end_time):
     if isinstance(source, FailureLog):
         if source.kind != "repairable":
             raise KinrelError("log: expected a repairable-system log (kind='repairable') for an NHPP, "
-                              "got a lives log")
+                              "got a lives log; fit component lives with a Weibull distribution instead (kinrel weibull --kind lives)")
         return source.failure_hours, (source.end_hours if end_time is None else end_time)
     return source, end_time
 
@@ -123,7 +123,8 @@ def laplace_test(failure_times, end_time=None) -> TrendTest:
         t = t[:-1]
     m = t.size
     if m < 1:
-        raise KinrelError("failure_times: the Laplace test needs at least 2 failures when failure-truncated")
+        raise KinrelError("failure_times: the Laplace test needs at least 2 failures when failure-truncated, got 1 "
+                          "(give the end of observation: a last censored row, or end_time / --end-time)")
     u = (t.sum() - m * end / 2) / (end * math.sqrt(m / 12))
     p = 2 * stats.norm.sf(abs(u))
     return TrendTest("Laplace test", float(u), float(p), None,
