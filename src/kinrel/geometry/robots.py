@@ -6,7 +6,7 @@ Every entry is a function returning an immutable :class:`~kinrel.geometry.RobotM
 Geometry sources
 ----------------
 * FANUC LR Mate 200iD/7L and 200iD: the maker's robot description (ROS-Industrial
-  ``fanuc_lrmate200id_support``) as summarised in ``shared/REFERENCE.md``; poses are of the
+  ``fanuc_lrmate200id_support``, with FANUC's own description agreeing); poses are of the
   faceplate (UTOOL 0) in the FANUC World frame (origin on the J1 axis at J2 height); joint
   angles default to the controller convention (J3 measured from the horizontal:
   ``J3_mech = J3 + J2``). Joint limits are the description's, on mechanical angles.
@@ -41,7 +41,7 @@ __all__ = ["get_robot", "robot_names", "ROBOTS", "fanuc_urdf_origins"]
 
 _deg = np.radians
 
-# Joint origins (parent frame, m) and axes of the LR Mate 200iD family, from REFERENCE.md.
+# Joint origins (parent frame, m) and axes of the LR Mate 200iD family, from ROS-Industrial fanuc_lrmate200id_support.
 _FANUC_AXES = np.array([[0, 0, 1], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [0, -1, 0], [-1, 0, 0]], dtype=float)
 # Faceplate (tool0) relative to the J6 flange frame: rpy(pi, -pi/2, 0) = Rz(0) Ry(-pi/2) Rx(pi).
 _R_TOOL0 = rotz(0.0) @ roty(-np.pi / 2) @ rotx(np.pi)
@@ -122,7 +122,7 @@ def paper_table2() -> RobotModel:
         limits=_deg([[-170, 170], [-100, 145], [-70, 213], [-190, 190], [-125, 125], [-360, 360]]),
         configurations={"zero": np.zeros(6)},
         description="The paper's DH table as published (Tables 2 and 4); it does not describe the real "
-        "LR Mate 200iD/7L (see REFERENCE.md)",
+        "LR Mate 200iD/7L (for that: fanuc_lrmate200id7l, from ROS-Industrial fanuc_lrmate200id_support)",
     )
 
 
