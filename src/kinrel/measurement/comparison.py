@@ -234,7 +234,7 @@ def compare_model(
     M = as_float_array(model_cov, "model_cov", tail=(None, None))
     if M.shape != (d, d):
         raise KinrelError(f"model_cov: expected shape ({d}, {d}) to match samples, got {M.shape}")
-    if not np.allclose(M, M.T, rtol=1e-10, atol=1e-300):
+    if not np.allclose(M, M.T, rtol=1e-10, atol=1e-10 * np.abs(M).max(initial=0.0)):  # rounding of R S R^T
         raise KinrelError("model_cov: expected a symmetric matrix")
     M = 0.5 * (M + M.T)
     if np.linalg.eigvalsh(M)[0] <= 0:
