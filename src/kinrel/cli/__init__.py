@@ -30,6 +30,7 @@ _COMMANDS = (
     "fit_errors",
     "calibrate",
     "report",
+    "demo",
 )
 
 
