@@ -4,14 +4,14 @@ VENV   ?= .venv
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.installed
 
-.PHONY: demo test test-fast lint venv bench clean
+.PHONY: demo test test-fast lint docs venv bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install -q -e ".[test,lint,plot]"
+	$(PY) -m pip install -q -e ".[test,lint,plot,docs]"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -28,6 +28,15 @@ test-fast: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/mypy
+
+# the API reference from the docstrings (numpydoc), public API of each sub-package; any warning fails
+API_MODULES = kinrel kinrel.geometry kinrel.uncertainty kinrel.domains kinrel.reliability \
+              kinrel.reliability.analytic kinrel.reliability.montecarlo kinrel.workspace \
+              kinrel.measurement kinrel.lifetime kinrel.study kinrel.report
+docs: $(STAMP)
+	rm -rf build/docs
+	$(PY) -W error -m pdoc -d numpy --math --no-show-source -o build/docs $(API_MODULES)
+	@echo "API reference: build/docs/index.html"
 
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(PY) $$f || exit 1; done
