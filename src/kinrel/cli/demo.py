@@ -35,6 +35,10 @@ def demo_data_dir() -> Path:
     return Path(__file__).resolve().parents[1] / "_demo"
 
 
+#: the packaged study, its links resolved (in a checkout: the file of examples/)
+STUDY = (demo_data_dir() / STUDY_FILE).resolve()
+
+
 def demo_r_min(study) -> float:
     """The demo's required reliability: 2 % below the lowest first-order R of the targets at t = 0.
 
@@ -147,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     data = demo_data_dir()
     ap = argparse.ArgumentParser(prog="python -m kinrel.cli.demo", description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default=str(DEFAULT_OUTPUT), help=f"report file (default {DEFAULT_OUTPUT})")
-    ap.add_argument("--study", default=str(data / STUDY_FILE), help="study file (default: the FANUC insertion example)")
+    ap.add_argument("--study", default=str(STUDY), help="study file (default: the FANUC insertion example)")
     args = ap.parse_args(argv)
     return run_demo(args.study, args.output, data / FAILURE_LOG, data / ACCURACY_CHECKS, prog="kinrel demo")
 
