@@ -24,7 +24,7 @@ import pytest
 import kinrel
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "examples").glob("*/README.md"))]
 FENCE = re.compile(r"^(\s*)(`{3,}|~{3,})(.*)$")
 
 pytestmark = pytest.mark.slow  # some thirty processes, each loading Numba kernels
@@ -69,17 +69,25 @@ def shell_commands(body: list[str]):
 
 
 def collect():
-    cases = []
+    """One case per distinct command (the same line shown in two files runs once, under its first place)."""
+    cases, seen = [], set()
     for path in DOCS:
+        name = str(path.relative_to(ROOT))
         for info, start, body in fenced_blocks(path):
             if not info or "norun" in info[1:]:
                 continue
             lang = info[0]
             if lang == "sh":
-                for k, cmd in shell_commands(body):
-                    cases.append(pytest.param("sh", cmd, id=f"{path.name}:{start + k + 1}"))
+                found = [(start + k + 1, cmd) for k, cmd in shell_commands(body)]
             elif lang == "python":
-                cases.append(pytest.param("python", "\n".join(body), id=f"{path.name}:{start}"))
+                found = [(start, "\n".join(body))]
+            else:
+                continue
+            for line, code in found:
+                key = (lang, re.sub(r"\s+#[^\"']*$", "", code).strip())  # the same command with another comment
+                if key not in seen:
+                    seen.add(key)
+                    cases.append(pytest.param(lang, code, id=f"{name}:{line}"))
     return cases
 
 
@@ -90,14 +98,14 @@ def test_the_docs_show_commands():
     # the collection itself: the README's examples are found (a broken fence parser would skip them all)
     ids = [c.id for c in CASES]
     assert sum(i.startswith("README.md") for i in ids) >= 15, ids
-    assert any(i.startswith("measurement.md") for i in ids) and any(i.startswith("kinematics.md") for i in ids)
+    assert any(i.startswith("docs/measurement.md") for i in ids) and any(i.startswith("docs/kinematics.md") for i in ids)
     kinds = {c.values[0] for c in CASES}
     assert kinds == {"sh", "python"}
 
 
 def test_no_block_is_left_unmarked():
     # a fence without a language would be neither run nor declared illustrative
-    bare = [f"{p.name}:{start}" for p in DOCS for info, start, _ in fenced_blocks(p) if not info]
+    bare = [f"{p.relative_to(ROOT)}:{start}" for p in DOCS for info, start, _ in fenced_blocks(p) if not info]
     assert not bare, f"fenced blocks without a language (use text, sh, python, sh norun, ...): {bare}"
 
 
