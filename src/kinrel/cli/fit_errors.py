@@ -86,7 +86,8 @@ def load_targets(args, study, *, orientation: bool = False):
             raise KinrelError(f"{f}: pose {t!r} is not a target of the study; targets: {', '.join(valid)} "
                               "(use --target NAME per file)")
         if t in seen:
-            raise KinrelError(f"{f}: target {t!r} is measured twice (also in {seen[t]})")
+            raise KinrelError(f"{f}: target {t!r} is measured twice (also in {seen[t]}); give each target once, "
+                              "or name each file's target with --target")
         seen[t] = f
     names = [t for t, _, _ in pairs]
     Q = np.array([study.target(t).q for t in names])
@@ -94,7 +95,8 @@ def load_targets(args, study, *, orientation: bool = False):
     for t, pm, f in pairs:
         if orientation:
             if pm.orientations is None:
-                raise KinrelError(f"{f}: pose {pm.pose_id!r} has no orientation (a, b, c columns or 3+ reflectors)")
+                raise KinrelError(f"{f}: pose {pm.pose_id!r} has no orientation (a, b, c columns or 3+ reflectors); "
+                                  "drop --orientation to use the positions only")
             samples.append(np.concatenate([pm.positions, pm.orientations], axis=1))
         else:
             samples.append(np.array(pm.positions))
