@@ -31,6 +31,7 @@ _COMMANDS = (
     "fit_errors",
     "calibrate",
     "report",
+    "demo",
 )
 
 
