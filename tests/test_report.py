@@ -62,8 +62,9 @@ def test_report_is_self_contained_and_figures_decode(planar_report):
     assert "http://" not in text and "https://" not in text and "@import" not in text
     imgs = IMG_RE.findall(text)
     n_results = len(summary["results"])
-    # method comparison + pose cloud + importance, + convergence when a sampling method ran
-    assert len(imgs) == 3 + int(any(r["method"] == "mc" for r in summary["results"]))
+    # method comparison + Sobol' indices + pose cloud + importance, + convergence when a sampling method ran
+    assert len(imgs) == 4 + int(any(r["method"] == "mc" for r in summary["results"]))
+    assert "Which error source to tighten" in text
     for b64 in imgs:
         png = base64.b64decode(b64)
         assert png[:8] == b"\x89PNG\r\n\x1a\n"
