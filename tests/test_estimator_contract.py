@@ -24,6 +24,8 @@ from test_montecarlo import SIG, _tool_problem
 #: Quick settings per method (exact sample counts where the method takes them).
 QUICK = {
     "analytic": {},
+    "second_order": {},
+    "unscented": {},
     "mc": dict(samples=1 << 16),
     "qmc": dict(samples=1 << 14),
     "lhs": dict(samples=1 << 15),
@@ -36,7 +38,9 @@ QUICK = {
 }
 INTERVAL = ("mc", "qmc", "lhs", "cv", "is", "subset", "auto")
 APPROXIMATIONS = ("form", "sorm")
-SEEDED = tuple(m for m in ESTIMATORS if m != "analytic")
+#: Deterministic moment approximations (no samples, no seed; the sampling options are ignored, as for analytic).
+MOMENTS = ("second_order", "unscented")
+SEEDED = tuple(m for m in ESTIMATORS if m != "analytic" and m not in MOMENTS)
 
 
 def _run(method, problem, **kw):
@@ -68,9 +72,11 @@ class TestEstimatorContract:
         assert 0.0 <= r.reliability <= 1.0
         assert r.failure_probability == pytest.approx(1.0 - r.reliability, abs=1e-15)
         assert r.elapsed_s >= 0.0
-        assert r.exact is (method not in APPROXIMATIONS)
+        assert r.exact is (method not in APPROXIMATIONS + MOMENTS)
         if method == "analytic":
             assert r.samples is None and r.model == "first-order Gaussian"
+        elif method in MOMENTS:
+            assert r.samples is None and r.model in ("second-order (quadratic) model", "unscented transform")
         else:
             assert isinstance(r.samples, int) and r.samples > 0
             assert r.model.startswith("exact kinematics")
@@ -110,7 +116,8 @@ class TestEstimatorContract:
         assert set(params) <= set(listed)
 
     def test_bad_option_value_raises(self, method, sphere):
-        bad = {"analytic": dict(rtol=-1.0), "form": dict(starts=-1), "sorm": dict(max_iter=0)}.get(method,
+        bad = {"analytic": dict(rtol=-1.0), "second_order": dict(rtol=-1.0), "unscented": dict(alpha=-1.0),
+               "form": dict(starts=-1), "sorm": dict(max_iter=0)}.get(method,
                                                                                                dict(confidence=1.5))
         with pytest.raises(KinrelError):
             estimate(sphere, method, **bad)
@@ -137,18 +144,18 @@ class TestEstimatorContract:
             return
         truth = stats.chi2(3).cdf(2.0**2)
         r = _run(method, sphere, seed=11, confidence=0.999)
-        if method == "analytic":
+        if method in ("analytic",) + MOMENTS:  # a linear deviation: the moment methods are exact too
             assert abs(r.reliability - truth) <= r.details["error_estimate"] + 1e-12
         else:
             assert r.ci[0] <= truth <= r.ci[1]
         r = _run(method, half_space, seed=11, confidence=0.999)
-        if method == "analytic":
+        if method in ("analytic",) + MOMENTS:
             assert abs(r.reliability - stats.norm.cdf(3.0)) <= r.details["error_estimate"] + 1e-12
         else:
             assert r.ci[0] <= stats.norm.cdf(3.0) <= r.ci[1]
 
     def test_baselines_only_when_asked(self, method, sphere):
-        if method == "analytic":  # accepted with the sampling options, and said to be ignored
+        if method in ("analytic",) + MOMENTS:  # accepted with the sampling options, and said to be ignored
             assert any("baselines" in n for n in _run(method, sphere, baselines=True).notes)
             return
         if method in APPROXIMATIONS:

@@ -43,6 +43,22 @@ def _ms(seconds: float | None) -> str:
     return "" if seconds is None else f"{seconds * 1e3:.1f}ms"
 
 
+def _envelope(study, target, results) -> list:
+    """Per result of the first-order ``analytic`` method: its validity indicator (with a warning outside the envelope)."""
+    if not any(r.method == "analytic" for r in results):
+        return [None] * len(results)
+    from kinrel.reliability import problems
+    from kinrel.reliability.analytic.secondorder import envelope_warning, first_order_validity
+
+    out = []
+    for r, p in zip(results, problems(study, target)):
+        v = first_order_validity(p) if r.method == "analytic" else None
+        if v is not None:
+            v["warning"] = envelope_warning(v)
+        out.append(v)
+    return out
+
+
 def run(args) -> int:
     from kinrel.reliability import assess
     from kinrel.study.files import load_study
@@ -58,8 +74,13 @@ def run(args) -> int:
             "baselines": True if args.baselines else None}
     with progress_bar(enabled=not args.json or sys.stderr.isatty()) as bar:
         results = assess(study, target=args.target, method=args.method, progress=bar, **opts)
+    envelope = _envelope(study, args.target, results)
     if args.json:
-        dump_json({"study": study_record(study), "results": [r.to_dict() for r in results]})
+        recs = [r.to_dict() for r in results]
+        for rec, v in zip(recs, envelope):
+            if v is not None:
+                rec["first_order_validity"] = v
+        dump_json({"study": study_record(study), "results": recs})
         return 0
     print(f"study: {study.name}  ({study.model.name}, {len(study.errors.names)} random parameters)")
     if study.description:
@@ -67,7 +88,7 @@ def run(args) -> int:
     head = (f"  {'target':<12} {'method':<10} {'R':>10} {'95% CI':>23} {'R_pos':>10} {'R_ori':>10} {'1-R':>10} {'N':>10} "
             f"{'time':>9} {'set-up':>9}")
     print(head)
-    for r in results:
+    for r, v in zip(results, envelope):
         ci = "" if r.ci is None else f"[{r.ci[0]:.6f}, {r.ci[1]:.6f}]"
         fmt = lambda v: "" if v is None else f"{v:.6f}"  # noqa: E731
         n = "" if r.samples is None else f"{r.samples:,}"
@@ -88,5 +109,7 @@ def run(args) -> int:
             print(f"      exact - first-order R = {r.details['first_order_bias']:+.2e} ({sig})")
         for w in r.warnings:
             print(f"      warning: {w}")
+        if v is not None and v.get("warning"):
+            print(f"      warning: {v['warning']}")
     print("  time: the estimate's own work; set-up: one-time loading of compiled code, rules, the problem's compile")
     return 0

@@ -24,6 +24,8 @@ _MC = "kinrel.reliability.montecarlo"
 #: the options of each are in its signature, see :mod:`kinrel.reliability.options`).
 ESTIMATORS: Mapping[str, str] = MappingProxyType({
     "analytic": "kinrel.reliability.analytic.estimator:analytic",
+    "second_order": "kinrel.reliability.analytic.secondorder:second_order",
+    "unscented": "kinrel.reliability.analytic.sigmapoints:unscented",
     "mc": f"{_MC}.estimators:mc",
     "qmc": f"{_MC}.estimators:qmc",
     "lhs": f"{_MC}.estimators:lhs",

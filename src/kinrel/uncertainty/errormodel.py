@@ -7,7 +7,8 @@ systematic offset, default 0) and a random deviation with one of these laws:
 * :class:`Normal` (default), :class:`Uniform` (``mean +- half_width``),
   :class:`TruncatedNormal` (a normal cut to ``[lower, upper]`` around the mean) and
   :class:`Mixture` (two-component normal mixture, the paper's §9.5 suggestion for skewed
-  errors).
+  errors) and :class:`GeneralizedNormal` (density ``exp(-|x / s|^shape)``: shape 2 normal,
+  1 Laplace, towards uniform as the shape grows; the paper's §11 suggestion).
 
 Correlations are given between any parameters. For normal marginals they are the Pearson
 correlations of the parameters; for other laws they are the correlations of the Gaussian
@@ -37,6 +38,7 @@ __all__ = [
     "Uniform",
     "TruncatedNormal",
     "Mixture",
+    "GeneralizedNormal",
     "ErrorModel",
     "GROUPS",
     "parameter_group",
@@ -182,7 +184,60 @@ class Mixture:
         return {"type": "mixture", "weight": self.weight, "means": list(self.means), "sigmas": list(self.sigmas)}
 
 
-Distribution = Normal | Uniform | TruncatedNormal | Mixture
+@dataclass(frozen=True)
+class GeneralizedNormal:
+    """Generalised normal deviation of standard deviation ``sigma`` and shape ``shape`` (scipy's ``gennorm`` beta).
+
+    Density ``shape / (2 s Gamma(1/shape)) exp(-|x / s|^shape)`` with the scale
+    ``s = sigma sqrt(Gamma(1/shape) / Gamma(3/shape))``: shape 2 is the normal, 1 the Laplace,
+    large shapes tend to the uniform of the same sigma. Kurtosis
+    ``Gamma(5/shape) Gamma(1/shape) / Gamma(3/shape)^2`` (3 for the normal, 6 Laplace, 1.8 uniform).
+    Shapes in [0.5, 100].
+    """
+
+    sigma: float
+    shape: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sigma", check_nonnegative(self.sigma, "sigma"))
+        b = check_positive(self.shape, "shape")
+        if not (0.5 <= b <= 100.0):
+            raise KinrelError(f"generalised normal shape: expected a value in [0.5, 100], got {b:g}")
+        object.__setattr__(self, "shape", b)
+
+    @property
+    def scale(self) -> float:
+        """The scale ``s`` of the density ``exp(-|x / s|^shape)`` (scipy's ``scale``)."""
+        b = self.shape
+        return self.sigma * math.exp(0.5 * (math.lgamma(1 / b) - math.lgamma(3 / b)))
+
+    @property
+    def std(self) -> float:
+        return self.sigma
+
+    @property
+    def offset(self) -> float:
+        return 0.0
+
+    @property
+    def kurtosis(self) -> float:
+        """Non-excess kurtosis ``E x^4 / sigma^4``."""
+        b = self.shape
+        return math.exp(math.lgamma(5 / b) + math.lgamma(1 / b) - 2 * math.lgamma(3 / b))
+
+    def ppf(self, u: ArrayLike) -> np.ndarray:
+        from scipy.special import gammainccinv
+
+        u = np.asarray(u, dtype=float)
+        tail = 2 * np.minimum(u, 1 - u)  # P(|x| > t)
+        t = self.scale * gammainccinv(1 / self.shape, tail) ** (1 / self.shape)
+        return np.where(u < 0.5, -t, t)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "gennorm", "sigma": self.sigma, "shape": self.shape}
+
+
+Distribution = Normal | Uniform | TruncatedNormal | Mixture | GeneralizedNormal
 
 # Sources of error, the way a user thinks of them.
 GROUPS: Mapping[str, str] = MappingProxyType(
@@ -355,8 +410,8 @@ class ErrorModel:
         law: dict[str, Distribution] = {n: Normal(s) for n, s in sig.items()}
         law.update(dict(laws or {}))
         for n, lw in law.items():
-            if not isinstance(lw, (Normal, Uniform, TruncatedNormal, Mixture)):
-                raise KinrelError(f"laws.{n}: expected Normal, Uniform, TruncatedNormal or Mixture, got {lw!r}")
+            if not isinstance(lw, (Normal, Uniform, TruncatedNormal, Mixture, GeneralizedNormal)):
+                raise KinrelError(f"laws.{n}: expected Normal, Uniform, TruncatedNormal, Mixture or GeneralizedNormal, got {lw!r}")
         active = [n for n in model.parameter_names if (n in law and law[n].std > 0) or mu.get(n, 0.0) != 0.0]
         k = len(active)
         pos = {n: i for i, n in enumerate(active)}
@@ -471,6 +526,8 @@ class ErrorModel:
                 laws.append(Uniform(lw.half_width * factor))
             elif isinstance(lw, TruncatedNormal):
                 laws.append(TruncatedNormal(lw.sigma * factor, lw.lower * factor, lw.upper * factor))
+            elif isinstance(lw, GeneralizedNormal):
+                laws.append(GeneralizedNormal(lw.sigma * factor, lw.shape))
             else:
                 (m1, m2), (s1, s2) = lw.means, lw.sigmas
                 laws.append(Mixture(lw.weight, (m1 * factor, m2 * factor), (s1 * factor, s2 * factor)))

@@ -212,8 +212,9 @@ def law_arrays(laws: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
         elif isinstance(lw, Mixture):
             codes[j] = MIXTURE
             par[j, :5] = [lw.weight, lw.means[0], lw.means[1], lw.sigmas[0], lw.sigmas[1]]
-        else:  # pragma: no cover - ErrorModel validates its laws
-            raise KinrelError(f"error model: law {type(lw).__name__} has no kernel encoding")
+        else:  # the generalised normal law: no Numba quantile yet
+            raise KinrelError(f"error model: the Monte Carlo kernels cannot sample the {type(lw).__name__} law yet; "
+                              "use --method unscented, or ErrorModel.sample (the NumPy reference sampler)")
     return codes, par
 
 

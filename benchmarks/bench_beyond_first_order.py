@@ -1,0 +1,123 @@
+"""Beyond first order: |R_method - R_exact| of first order, second order and unscented on a FANUC 7L grid.
+
+Grid: configurations of the LR Mate 200iD/7L (the insertion study's three targets, the elbow
+2 and 5 deg from stretched, the wrist 2 and 5 deg from singular) x sigma scalings (x1, x5,
+x20) of the insertion study's errors, with the tolerance (cylinder r = 1 mm, h = 2 mm; +-3 deg
+W,P,R) scaled by the same factor so R stays away from 0 and 1 (the nonlinear terms grow as
+sigma^2 against a tolerance ~ sigma). The truth is exact Monte Carlo (``cv``: the control
+variate on the first-order pose, to a 95 % half-width of ``--hw``, default 2e-4).
+
+Printed: the table, the cost per pose of each method (the best of five estimates on a fresh problem, its
+propagation included, and the ratio to first order, all timed in this run), the goal check (where first order is off by
+more than 1e-3, does second order or unscented cut the error at least 5x?) and the validity
+indicator's false "trusted" rate (first order off by more than EPS = 1e-3 although marked
+trusted). ``--quick`` runs a smaller grid with a looser truth.
+
+Run: ``PYTHONPATH=src python benchmarks/bench_beyond_first_order.py [--quick] [--hw 2e-4]``.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+
+import kinrel
+import kinrel.domains as D
+from kinrel import KinrelWarning
+from kinrel.reliability import estimate
+from kinrel.reliability.problem import Problem
+
+EPS = 1e-3
+STUDY = "examples/fanuc_lrmate200id7l_insertion.toml"
+#: name -> joints (deg, controller convention); J3_mech = J2 + J3 is 85.2 deg when stretched.
+CONFIGS = {
+    "compact": [0, -20, -30, 0, -60, 0],
+    "medium": [0, 25, 0, 0, -90, 0],
+    "extended": [0, 50, 20, 0, -110, 0],
+    "elbow-5deg": [0, 50, 30.2, 0, -120.2, 0],
+    "elbow-2deg": [0, 50, 33.2, 0, -123.2, 0],
+    "wrist-5deg": [0, 25, 0, 0, -5, 0],
+    "wrist-2deg": [0, 25, 0, 0, -2, 0],
+}
+SCALES = (1.0, 5.0, 20.0)
+
+
+def domain(scale: float) -> D.Domain:
+    return D.Product(D.Cylinder(radius=1e-3 * scale, height=2e-3 * scale, axis="tool_z"),
+                     D.AngleBox(delta=np.deg2rad([3, 3, 3]) * scale, convention="wpr", mode="deviation"))
+
+
+def timed(problem: Problem, method: str, repeat: int = 5) -> tuple[float, float, Any]:
+    """(R, best wall time of a fresh problem (its propagation included), result)."""
+    best, r = np.inf, None
+    for _ in range(repeat):
+        fresh = Problem(problem.errors, problem.q, problem.domain, problem.name)
+        t0 = time.perf_counter()
+        r = estimate(fresh, method)
+        best = min(best, time.perf_counter() - t0)
+    assert r is not None
+    return r.reliability, best, r
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--hw", type=float, default=2e-4)
+    args = ap.parse_args()
+    st = kinrel.load_study(STUDY)
+    configs = dict(list(CONFIGS.items())[::2]) if args.quick else CONFIGS
+    hw = max(args.hw, 1e-3) if args.quick else args.hw
+    rows = []
+    cost: dict[str, list[float]] = {"analytic": [], "second_order": [], "unscented": []}
+    warnings.simplefilter("ignore", KinrelWarning)
+    for name, qd in configs.items():
+        for s in SCALES:
+            p = Problem(st.errors.scaled(s), np.deg2rad(qd), domain(s), f"{name} x{s:g}")
+            t0 = time.perf_counter()
+            ex = estimate(p, "cv", ci_half_width=hw, max_samples=400_000_000)
+            t_mc = time.perf_counter() - t0
+            r1, c1, _ = timed(p, "analytic")
+            r2, c2, res2 = timed(p, "second_order")
+            ut, cu, _ = timed(p, "unscented")
+            cost["analytic"].append(c1)
+            cost["second_order"].append(c2)
+            cost["unscented"].append(cu)
+            v = res2.details["validity"]
+            rows.append(dict(name=p.name, exact=ex.reliability, hw=ex.half_width, n=ex.samples, t_mc=t_mc,
+                             e1=r1 - ex.reliability, e2=r2 - ex.reliability,
+                             eu=ut - ex.reliability, trusted=v["trusted"], shift=v["r_shift"],
+                             skew=max(abs(x) for x in res2.details["skewness"])))
+            r = rows[-1]
+            print(f"{r['name']:<16} R_exact {r['exact']:.5f} +-{r['hw']:.1e}  first {r['e1']:+.2e}  "
+                  f"second {r['e2']:+.2e}  unscented {r['eu']:+.2e}  "
+                  f"trusted {r['trusted']!s:<5} shift {r['shift']:+.1e} max|skew| {r['skew']:.2f}  "
+                  f"(MC {r['n']:.2e} samples, {r['t_mc']:.1f} s)", flush=True)
+    print()
+    print("| pose | R exact (±95 %) | first order | second order | unscented | trusted | R shift | max abs skew |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['name']} | {r['exact']:.4f} ± {r['hw']:.1e} | {r['e1']:+.1e} | {r['e2']:+.1e} | "
+              f"{r['eu']:+.1e} | {'yes' if r['trusted'] else 'no'} | {r['shift']:+.1e} | {r['skew']:.2f} |")
+    print()
+    c1 = np.median(cost["analytic"])
+    for k, v in cost.items():
+        print(f"cost per pose {k:<20} median {np.median(v) * 1e3:7.2f} ms   ratio to first order {np.median(v) / c1:5.1f}")
+    bad = [r for r in rows if abs(r["e1"]) > EPS]
+    print()
+    print(f"poses where first order is off by > {EPS:g}: {len(bad)} of {len(rows)}")
+    for key, label in (("e2", "second order"), ("eu", "unscented")):
+        met = sum(abs(r[key]) * 5 <= abs(r["e1"]) + 1e-12 for r in bad)
+        print(f"  {label:<24} cuts the error >= 5x at {met} of {len(bad)}")
+    best = sum(min(abs(r["e2"]), abs(r["eu"])) * 5 <= abs(r["e1"]) for r in bad)
+    print(f"  best of the two          cuts the error >= 5x at {best} of {len(bad)}")
+    trusted = [r for r in rows if r["trusted"]]
+    false = [r for r in trusted if abs(r["e1"]) > EPS]
+    print(f"validity: {len(trusted)} poses trusted, {len(false)} falsely (|first - exact| > {EPS:g}); "
+          f"{sum(not r['trusted'] and abs(r['e1']) <= EPS for r in rows)} flagged although first order was within {EPS:g}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,297 @@
+"""Second-order and unscented propagation, the generalised normal law, and their estimators.
+
+References, all independent of the code under test: central finite differences of the
+exact forward kinematics of perturbed models (``RobotModel.with_parameters`` + ``fk``),
+direct sampling of the quadratic form, the closed-form moments of cos/sin of Gaussians
+(planar 2R with joint errors only), Monte Carlo of the exact kinematics with its interval
+(the fused sampler), and scipy.stats.gennorm.
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import kinrel.domains as D
+from kinrel import KinrelError
+from kinrel.geometry import fk, get_robot
+from kinrel.geometry.rotations import matrix_to_rotvec
+from kinrel.reliability import estimate
+from kinrel.reliability.problem import Problem
+from kinrel.uncertainty import ErrorModel, GeneralizedNormal, Normal, Uniform
+from kinrel.uncertainty.secondorder import parameter_hessian, propagate_second_order, quadratic_moments
+from kinrel.uncertainty.sigmapoints import exact_deviations_checked, law_kurtosis, unscented
+
+
+def _exact_dev(model, q, values):
+    T0 = fk(model, q, limits="ignore")
+    D_ = np.linalg.inv(T0) @ fk(model.with_parameters(values), q, limits="ignore")
+    return np.r_[D_[:3, 3], matrix_to_rotvec(D_[:3, :3])]
+
+
+def _fd_hessian_entries(model, q, pairs, h=1e-4):
+    names = model.parameter_names
+    out = []
+    for i, j in pairs:
+        def f(si, sj):
+            d = {}
+            d[names[i]] = d.get(names[i], 0.0) + si * h
+            d[names[j]] = d.get(names[j], 0.0) + sj * h
+            return _exact_dev(model, q, d)
+        out.append((f(1, 1) - f(1, -1) - f(-1, 1) + f(-1, -1)) / (4 * h * h))
+    return np.array(out)
+
+
+def _urdf_model():
+    from kinrel.geometry.urdf import read_urdf
+
+    return read_urdf("examples/urdf/ur5_robot.urdf", tip_link="tool0")
+
+
+@pytest.mark.parametrize("robot,q", [
+    ("fanuc_lrmate200id7l", [10, 50, 20, 30, -110, 40]),
+    ("fanuc_lrmate200id7l", [0, 50, 33.2, 0, -123.2, 0]),  # elbow 2 deg from stretched
+    ("ur5e", [20, -60, 80, -30, 45, 10]),
+    ("franka_panda", [10, -20, 15, -100, 20, 90, 30]),
+])
+def test_hessian_matches_central_differences(robot, q):
+    m = get_robot(robot)
+    q = np.deg2rad(q)
+    H = parameter_hessian(m, q)
+    P = len(m.parameter_names)
+    rng = np.random.default_rng(3)
+    pairs = [(int(a), int(b)) for a, b in rng.integers(P, size=(40, 2))] + [(k, k) for k in rng.integers(P, size=8)]
+    fd = _fd_hessian_entries(m, q, pairs)
+    got = np.array([H[:, i, j] for i, j in pairs])
+    assert np.max(np.abs(got - fd)) < 2e-7 * max(1.0, np.abs(H).max())
+    assert np.allclose(H, np.swapaxes(H, -1, -2), atol=1e-14)
+
+
+def test_hessian_of_a_urdf_arm():
+    m = _urdf_model()
+    assert m.convention == "frame"
+    q = np.deg2rad([15, -50, 70, -40, 60, 20])[: m.n]
+    H = parameter_hessian(m, q)
+    P = len(m.parameter_names)
+    rng = np.random.default_rng(5)
+    pairs = [(int(a), int(b)) for a, b in rng.integers(P, size=(30, 2))]
+    fd = _fd_hessian_entries(m, q, pairs)
+    assert np.max(np.abs(np.array([H[:, i, j] for i, j in pairs]) - fd)) < 2e-7 * max(1.0, np.abs(H).max())
+
+
+def test_quadratic_moments_against_sampling_the_quadratic_form():
+    rng = np.random.default_rng(11)
+    k, m = 4, 3
+    J = rng.normal(size=(m, k))
+    H = rng.normal(size=(m, k, k))
+    H = 0.5 * (H + np.swapaxes(H, -1, -2))
+    A = rng.normal(size=(k, k))
+    S = 0.05 * A @ A.T + 0.02 * np.eye(k)
+    mu = 0.1 * rng.normal(size=k)
+    mean, cov, k3, k4 = quadratic_moments(J, H, mu, S)
+    n = 2_000_000
+    e = rng.multivariate_normal(mu, S, size=n)
+    y = e @ J.T + 0.5 * np.einsum("ni,kij,nj->nk", e, H, e)
+    se = y.std(axis=0) / math.sqrt(n)
+    assert np.all(np.abs(y.mean(axis=0) - mean) < 5 * se)
+    C = np.cov(y.T)
+    assert np.allclose(C, cov, rtol=0.01, atol=0.01 * np.abs(cov).max())
+    z = y - y.mean(axis=0)
+    kap3 = (z**3).mean(axis=0)
+    kap4 = (z**4).mean(axis=0) - 3 * ((z**2).mean(axis=0)) ** 2
+    scale = np.diag(cov)
+    assert np.allclose(kap3, k3, atol=0.03 * scale**1.5)
+    assert np.allclose(kap4, k4, atol=0.08 * scale**2)
+
+
+# ---------------------------------------------------------------------------- planar 2R closed forms
+def _two_r(s1, s2):
+    m = get_robot("planar_2r")
+    return m, ErrorModel.from_spec(m, sigma={"theta_1": s1, "theta_2": s2})
+
+
+def _two_r_exact(q, s1, s2):
+    """Exact mean (2,) and covariance (2, 2) of the world position under theta errors (cos/sin of Gaussians)."""
+    l1, l2 = 0.35, 0.25
+    t1, t12 = q[0], q[0] + q[1]
+    v1, v12 = s1**2, s1**2 + s2**2
+    mx = l1 * math.cos(t1) * math.exp(-v1 / 2) + l2 * math.cos(t12) * math.exp(-v12 / 2)
+    my = l1 * math.sin(t1) * math.exp(-v1 / 2) + l2 * math.sin(t12) * math.exp(-v12 / 2)
+
+    def e_prod(f, g, a, b, va, vb, cab):
+        # E f(a + x) g(b + y) for jointly normal (x, y), var va, vb, cov cab; f, g in {cos, sin}
+        vp, vm = va + vb + 2 * cab, va + vb - 2 * cab
+        cp, cm = math.exp(-vp / 2), math.exp(-vm / 2)
+        if (f, g) == ("c", "c"):
+            return 0.5 * (math.cos(a - b) * cm + math.cos(a + b) * cp)
+        if (f, g) == ("s", "s"):
+            return 0.5 * (math.cos(a - b) * cm - math.cos(a + b) * cp)
+        if (f, g) == ("s", "c"):
+            return 0.5 * (math.sin(a + b) * cp + math.sin(a - b) * cm)
+        return 0.5 * (math.sin(a + b) * cp - math.sin(a - b) * cm)  # c, s
+
+    terms = [(l1, t1, v1), (l2, t12, v12)]
+    c11 = {"c": 0.0, "s": 0.0}
+    ex = {}
+    for f, g in (("c", "c"), ("s", "s"), ("c", "s")):
+        tot = 0.0
+        for la, a, va in terms:
+            for lb, b, vb in terms:
+                cab = min(va, vb)  # cov(e1, e1 + e2) = s1^2, cov(e1 + e2, e1 + e2) = v12
+                tot += la * lb * e_prod(f, g, a, b, va, vb, cab)
+        ex[f + g] = tot
+    del c11
+    cov = np.array([[ex["cc"] - mx**2, ex["cs"] - mx * my], [ex["cs"] - mx * my, ex["ss"] - my**2]])
+    return np.array([mx, my]), cov
+
+
+@pytest.mark.parametrize("sig", [0.02, 0.05])
+def test_two_r_second_order_moments_against_closed_forms(sig):
+    q = np.deg2rad([40.0, 35.0])
+    m, em = _two_r(sig, 0.8 * sig)
+    so = propagate_second_order(em, q)
+    R = fk(m, q)[:3, :3]
+    p0 = fk(m, q)[:2, 3]
+    mean_w, cov_w = _two_r_exact(q, sig, 0.8 * sig)
+    # the tool frame of a planar arm: dp = R^T (p - p0); its xy block rotates by the in-plane angle
+    R2 = R[:2, :2]
+    mean_t = R2.T @ (mean_w - p0)
+    cov_t = R2.T @ cov_w @ R2
+    # second order: the mean to O(sigma^4), the covariance to O(sigma^4) (its O(sigma^2) term is first order)
+    scale = 0.6
+    assert np.allclose(so.mean[:2], mean_t, atol=0.2 * scale * sig**4)
+    assert np.allclose(so.cov[:2, :2], cov_t, atol=1.5 * scale**2 * sig**4)
+    # the first-order mean (0) is off by the O(sigma^2) term the second order catches
+    assert np.max(np.abs(mean_t)) > 50 * np.max(np.abs(so.mean[:2] - mean_t))
+    # dw_z = e1 + e2 exactly: mean 0, variance s1^2 + s2^2
+    assert so.mean[5] == pytest.approx(0.0, abs=1e-18)
+    assert so.cov[5, 5] == pytest.approx(sig**2 * (1 + 0.64), rel=1e-12)
+
+
+def test_two_r_unscented_exact_to_fourth_order():
+    # one joint error, k = 1: alpha = 1, kappa = 2 puts the points at +-sqrt(3) sigma, which matches E e^4 = 3 sigma^4,
+    # so E cos(theta + e) is exact up to the sigma^6 term
+    q = np.deg2rad([40.0, 35.0])
+    for sig in (0.05, 0.1):
+        m, em = _two_r(sig, 0.0)
+        ut = unscented(em, q, alpha=1.0, kappa=2.0)
+        mean_w, cov_w = _two_r_exact(q, sig, 0.0)
+        R2 = fk(m, q)[:2, :2]
+        p0 = fk(m, q)[:2, 3]
+        err = np.max(np.abs(ut.mean[:2] - R2.T @ (mean_w - p0)))
+        assert err < 0.6 * sig**6  # the sigma^6 remainder of cos: (15 - 9) / 720 ... well below sigma^4 / 8
+        assert ut.cov[5, 5] == pytest.approx(sig**2, rel=1e-12)  # dw_z = e1: linear, exact
+
+
+def test_unscented_is_exact_on_a_linear_deviation():
+    m = get_robot("puma560")
+    em = ErrorModel.from_spec(m, sigma={"tool_x": 1e-3, "tool_y": 2e-3, "tool_z": 5e-4},
+                              correlations=[("tool_x", "tool_y", 0.3)])
+    q = np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.1])
+    ut = unscented(em, q)
+    assert np.allclose(ut.mean, 0.0, atol=1e-15)
+    assert np.allclose(ut.cov[:3, :3], em.covariance, rtol=1e-10, atol=1e-18)
+
+
+def test_exact_deviations_match_perturbed_models():
+    m = get_robot("fanuc_lrmate200id7l")
+    em = ErrorModel.from_spec(m, groups={"encoder": 1e-3, "manufacturing": 1e-4, "misalignment": 1e-3})
+    q = np.deg2rad([10, 40, 10, 20, -90, 30])
+    rng = np.random.default_rng(2)
+    E = 3 * rng.normal(size=(3, em.size)) * em.std
+    got = exact_deviations_checked(em, m.to_mechanical(q), E)
+    for r in range(3):
+        want = _exact_dev(m, q, dict(zip(em.names, E[r])))
+        assert np.allclose(got[r], want, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- exact Monte Carlo
+def _insertion_problem(scale, q_deg):
+    import kinrel
+
+    st = kinrel.load_study("examples/fanuc_lrmate200id7l_insertion.toml")
+    return Problem(st.errors.scaled(scale), np.deg2rad(q_deg), st.tolerance)
+
+
+@pytest.mark.parametrize("scale,q_deg", [
+    (1.0, [0, 50, 20, 0, -110, 0]),          # the insertion study's extended target
+    (5.0, [0, 50, 33.2, 0, -123.2, 0]),     # elbow 2 deg from stretched, sigma x5
+    (20.0, [0, 50, 33.2, 0, -123.2, 0]),    # and x20
+])
+def test_second_order_moments_against_exact_monte_carlo(scale, q_deg):
+    from kinrel.reliability.montecarlo import sample_deviations
+
+    p = _insertion_problem(scale, q_deg)
+    so = propagate_second_order(p.errors, p.q, limits="ignore")
+    n = 1_000_000
+    x = sample_deviations(p, n, seed=1)[0]
+    se = x.std(axis=0) / math.sqrt(n)
+    assert np.all(np.abs(x.mean(axis=0) - so.mean) < 4.5 * se + 1e-15)
+    v = x.var(axis=0)
+    v_se = v * math.sqrt(2.0 / n) * 1.5  # + kurtosis allowance
+    assert np.all(np.abs(v - np.diag(so.cov)) < 4.5 * v_se + 1e-24)
+    if scale == 20.0:  # the mean shift is resolved: the first-order mean (J mu = 0) is rejected
+        k = int(np.argmax(np.abs(so.mean_shift[:3]) / se[:3]))
+        assert abs(x.mean(axis=0)[k] - so.first_mean[k]) > 6 * se[k]
+        # the skewness of the quadratic model against the sample's (its interval ~ sqrt(6 / n))
+        z = (x - x.mean(axis=0)) / x.std(axis=0)
+        g1 = (z**3).mean(axis=0)
+        assert np.all(np.abs(g1[:3] - so.skewness[:3]) < 5 * math.sqrt(6.0 / n) + 0.1 * np.abs(so.skewness[:3]))
+
+
+# ---------------------------------------------------------------------------- generalised normal
+@pytest.mark.parametrize("shape", [0.8, 1.0, 2.0, 5.0])
+def test_generalized_normal_against_scipy(shape):
+    lw = GeneralizedNormal(2e-3, shape)
+    ref = stats.gennorm(shape, scale=lw.scale)
+    assert ref.std() == pytest.approx(lw.std, rel=1e-12)
+    assert ref.stats(moments="k") + 3 == pytest.approx(lw.kurtosis, rel=1e-10)
+    u = np.array([1e-6, 0.01, 0.3, 0.5, 0.7, 0.99, 1 - 1e-6])
+    assert np.allclose(lw.ppf(u), ref.ppf(u), rtol=1e-9, atol=1e-18)
+    assert law_kurtosis(lw) == pytest.approx(ref.stats(moments="k") + 3, rel=1e-10)
+
+
+def test_generalized_normal_limits_and_sampling():
+    assert GeneralizedNormal(1.0, 2.0).kurtosis == pytest.approx(3.0, rel=1e-12)
+    assert GeneralizedNormal(1.0, 1.0).kurtosis == pytest.approx(6.0, rel=1e-12)
+    assert GeneralizedNormal(1.0, 100.0).kurtosis == pytest.approx(1.8, rel=0.02)  # towards the uniform
+    m = get_robot("planar_2r")
+    em = ErrorModel.from_spec(m, laws={"theta_1": GeneralizedNormal(0.01, 1.0), "theta_2": Uniform(0.01)})
+    x = em.sample(200_000, rng=4)
+    assert stats.kstest(x[:, 0], stats.gennorm(1.0, scale=GeneralizedNormal(0.01, 1.0).scale).cdf).pvalue > 1e-3
+    assert em.scaled(2.0).laws[0] == GeneralizedNormal(0.02, 1.0)
+    with pytest.raises(KinrelError, match="shape"):
+        GeneralizedNormal(1.0, 0.1)
+
+
+def test_unscented_beta_from_the_laws():
+    m = get_robot("planar_2r")
+    em = ErrorModel.from_spec(m, laws={"theta_1": GeneralizedNormal(0.01, 1.0), "theta_2": Normal(0.01)})
+    ut = unscented(em, np.deg2rad([40, 35]))
+    assert ut.beta == pytest.approx((6.0 + 3.0) / 2 - 1)
+
+
+# ---------------------------------------------------------------------------- estimators
+def test_estimators_on_a_linear_deviation_equal_the_chi2_law():
+    m = get_robot("puma560")
+    s = 1e-3
+    em = ErrorModel.from_spec(m, sigma={f"tool_{a}": s for a in "xyz"})
+    p = Problem(em, np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.1]), D.Sphere(2 * s))
+    truth = stats.chi2(3).cdf(4.0)
+    for method in ("second_order", "unscented"):
+        r = estimate(p, method)
+        assert r.reliability == pytest.approx(truth, abs=1e-8)
+        assert r.exact is False
+    v = estimate(p, "second_order").details["validity"]
+    assert v["trusted"] and abs(v["r_shift"]) < 1e-12
+
+
+def test_second_order_refuses_non_normal_laws_and_unscented_takes_them():
+    m = get_robot("planar_2r")
+    em = ErrorModel.from_spec(m, laws={"theta_1": Uniform(0.01)})
+    p = Problem(em, np.deg2rad([40, 35]), D.Sphere(5e-3))
+    with pytest.raises(KinrelError, match="normal"):
+        estimate(p, "second_order")
+    r = estimate(p, "unscented")
+    assert 0 < r.reliability <= 1 and any("non-normal" in n for n in r.notes)
+    assert r.details["beta"] == pytest.approx(0.8)
