@@ -268,6 +268,7 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
     out["limiting"] = np.where(rp <= ro, 0, 1).astype(np.int8)
     out["position_sigma"] = d.position_sigma
     out["orientation_sigma"] = d.orientation_sigma
+    out["first_order_shift"] = _first_order_shift(errors, domain, q, full.reliability)
     out["position_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.position_cov)[..., -1], 0, None))
     out["orientation_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.orientation_cov)[..., -1], 0, None))
     if singularities:
@@ -283,7 +284,16 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
 
 #: The (m,) float fields of :func:`evaluate_checked` (``parts=True``) and its dexterity fields.
 FLOAT_FIELDS = ("reliability", "failure_probability", "analytic_error", "position_reliability",
-                "orientation_reliability", "position_sigma_max", "orientation_sigma_max")
+                "orientation_reliability", "position_sigma_max", "orientation_sigma_max", "first_order_shift")
+
+
+def _first_order_shift(errors: ErrorModel, domain, q: np.ndarray, r_first: np.ndarray) -> np.ndarray:
+    """Second-order minus first-order R per configuration (m,): the validity indicator's shift (the envelope layer)."""
+    from kinrel.reliability.analytic.gaussian import probability_batch
+    from kinrel.uncertainty.secondorder import propagate_second_order_checked
+
+    so = propagate_second_order_checked(errors, errors.model.to_mechanical(q))
+    return probability_batch(domain, so.mean, so.cov).reliability - r_first
 SING_FIELDS = ("condition_number", "sigma_min", "elbow", "wrist", "shoulder")
 
 

@@ -149,6 +149,9 @@ class ReliabilityMap:
     method: str = "analytic"
     metadata: Mapping[str, Any] = field(default_factory=dict)
     angle: np.ndarray | None = None
+    #: Second-order minus first-order R per cell (n0, n1) (the validity indicator's shift;
+    #: NaN where unreachable); None for maps made without it (e.g. read back from a file).
+    first_order_shift: np.ndarray | None = None
 
     ARRAYS = ("reachable", "reliability", "failure_probability", "position_reliability", "orientation_reliability",
               "limiting", "half_width", "samples", "analytic", "condition_number", "sigma_min", "elbow", "wrist",
@@ -157,7 +160,8 @@ class ReliabilityMap:
 
     def __post_init__(self):
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
-        for name in self.ARRAYS + (("angle",) if self.angle is not None else ()):
+        extra = tuple(k for k in ("angle", "first_order_shift") if getattr(self, k) is not None)
+        for name in self.ARRAYS + extra:
             a = np.asarray(getattr(self, name))
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -165,6 +169,20 @@ class ReliabilityMap:
     @property
     def shape(self) -> tuple[int, int]:
         return tuple(self.reliability.shape)
+
+    @property
+    def envelope(self) -> np.ndarray | None:
+        """The operational envelope (n0, n1) bool: reachable cells where the first-order R is trusted.
+
+        ``|first_order_shift| <= TRUST_SHIFT`` (:mod:`kinrel.reliability.analytic.secondorder`,
+        calibrated against exact Monte Carlo: docs/beyond-first-order.md); None without the layer.
+        """
+        if self.first_order_shift is None:
+            return None
+        from kinrel.reliability.analytic.secondorder import TRUST_SHIFT
+
+        with np.errstate(invalid="ignore"):
+            return self.reachable & (np.abs(self.first_order_shift) <= TRUST_SHIFT)
 
     def region(self, r_min: float) -> np.ndarray:
         """Workspace pre-screening: the (n0, n1) mask of reachable cells with R >= ``r_min``."""
@@ -399,7 +417,7 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
 def _assemble(job: MapJob, parts: list[dict], method: str, metadata: dict, axis_names, labels) -> ReliabilityMap:
     n0, n1 = job.shape
     arrays = {}
-    for k in ReliabilityMap.ARRAYS + (("angle",) if "angle" in parts[0] else ()):
+    for k in ReliabilityMap.ARRAYS + tuple(k for k in ("angle", "first_order_shift") if k in parts[0]):
         v = np.concatenate([p[k] for p in parts], axis=0)
         arrays[k] = v.reshape((n0, n1) + v.shape[1:])
     return ReliabilityMap(kind=job.kind, axis_names=tuple(axis_names), axes=tuple(np.asarray(a) for a in job.axes),
