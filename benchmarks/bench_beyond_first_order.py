@@ -4,7 +4,9 @@ Grid: configurations of the LR Mate 200iD/7L (the insertion study's three target
 2 and 5 deg from stretched, the wrist 2 and 5 deg from singular) x sigma scalings (x1, x5,
 x20) of the insertion study's errors, with the tolerance (cylinder r = 1 mm, h = 2 mm; +-3 deg
 W,P,R) scaled by the same factor so R stays away from 0 and 1 (the nonlinear terms grow as
-sigma^2 against a tolerance ~ sigma). The truth is exact Monte Carlo (``cv``: the control
+sigma^2 against a tolerance ~ sigma); then poses where first order fails (``SLAB_CONFIGS``):
+joint errors on J2, J3 at the stretched elbow and a tolerance tight along the direction
+whose first-order variance vanishes there. The truth is exact Monte Carlo (``cv``: the control
 variate on the first-order pose, to a 95 % half-width of ``--hw``, default 2e-4).
 
 Printed: the table, the cost per pose of each method (the best of five estimates on a fresh problem, its
@@ -29,6 +31,7 @@ import kinrel.domains as D
 from kinrel import KinrelWarning
 from kinrel.reliability import estimate
 from kinrel.reliability.problem import Problem
+from kinrel.uncertainty import ErrorModel, propagate
 
 EPS = 1e-3
 STUDY = "examples/fanuc_lrmate200id7l_insertion.toml"
@@ -43,6 +46,26 @@ CONFIGS = {
     "wrist-2deg": [0, 25, 0, 0, -2, 0],
 }
 SCALES = (1.0, 5.0, 20.0)
+
+
+#: Poses where first order is known to fail: only theta_2, theta_3 errors (sigma = 0.05 deg x scale), no tool, the
+#: elbow stretched (0 deg) or 2 deg from it, and a slab tight along the in-plane direction whose first-order variance
+#: vanishes at the singularity (half-width h_mm at x20, scaled by (scale / 20)^2 like the quadratic shortening).
+SLAB_CONFIGS = {"slab-elbow-0deg": [0, 50, 35.2, 0, -90, 0], "slab-elbow-2deg": [0, 50, 33.2, 0, -90, 0]}
+SLAB_SCALES = (5.0, 20.0)
+SLAB_H_MM = (0.3, 0.6, 1.2)
+
+
+def slab_problem(st: Any, qd: list[float], scale: float, h_mm: float) -> Problem:
+    model = st.errors.model.with_tool(np.eye(4))
+    sig = np.deg2rad(0.05 * scale)
+    em = ErrorModel.from_spec(model, sigma={"theta_2": sig, "theta_3": sig})
+    q = np.deg2rad(qd)
+    C = propagate(em, q, limits="ignore").cov[:3, :3]
+    V = np.linalg.eigh(C)[1][:, [1, 0, 2]]  # the in-plane direction of least variance first (0: out of plane)
+    V[:, 2] *= np.linalg.det(V)
+    h = h_mm * 1e-3 * (scale / 20.0) ** 2
+    return Problem(em, q, D.Box(half_widths=[h, 1.0, 1.0], rotation=V), f"{qd[2]:g}/{scale:g}/h{h_mm:g}")
 
 
 def domain(scale: float) -> D.Domain:
@@ -62,6 +85,10 @@ def timed(problem: Problem, method: str, repeat: int = 5) -> tuple[float, float,
     return r.reliability, best, r
 
 
+def _rename(p: Problem, name: str) -> Problem:
+    return Problem(p.errors, p.q, p.domain, name)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -73,28 +100,33 @@ def main() -> None:
     rows = []
     cost: dict[str, list[float]] = {"analytic": [], "second_order": [], "unscented": []}
     warnings.simplefilter("ignore", KinrelWarning)
-    for name, qd in configs.items():
-        for s in SCALES:
-            p = Problem(st.errors.scaled(s), np.deg2rad(qd), domain(s), f"{name} x{s:g}")
-            t0 = time.perf_counter()
-            ex = estimate(p, "cv", ci_half_width=hw, max_samples=400_000_000)
-            t_mc = time.perf_counter() - t0
-            r1, c1, _ = timed(p, "analytic")
-            r2, c2, res2 = timed(p, "second_order")
-            ut, cu, _ = timed(p, "unscented")
-            cost["analytic"].append(c1)
-            cost["second_order"].append(c2)
-            cost["unscented"].append(cu)
-            v = res2.details["validity"]
-            rows.append(dict(name=p.name, exact=ex.reliability, hw=ex.half_width, n=ex.samples, t_mc=t_mc,
-                             e1=r1 - ex.reliability, e2=r2 - ex.reliability,
-                             eu=ut - ex.reliability, trusted=v["trusted"], shift=v["r_shift"],
-                             skew=max(abs(x) for x in res2.details["skewness"])))
-            r = rows[-1]
-            print(f"{r['name']:<16} R_exact {r['exact']:.5f} +-{r['hw']:.1e}  first {r['e1']:+.2e}  "
-                  f"second {r['e2']:+.2e}  unscented {r['eu']:+.2e}  "
-                  f"trusted {r['trusted']!s:<5} shift {r['shift']:+.1e} max|skew| {r['skew']:.2f}  "
-                  f"(MC {r['n']:.2e} samples, {r['t_mc']:.1f} s)", flush=True)
+    cases = [(st, qd, s, None, f"{name} x{s:g}") for name, qd in configs.items() for s in SCALES]
+    slabs = [(st, qd, s, h, f"{name} x{s:g} h{h:g}mm") for name, qd in SLAB_CONFIGS.items() for s in SLAB_SCALES
+             for h in SLAB_H_MM]
+    for _, qd, s, h, label in cases + (slabs[::3] if args.quick else slabs):
+        if h is None:
+            p = Problem(st.errors.scaled(s), np.deg2rad(qd), domain(s), label)
+        else:
+            p = _rename(slab_problem(st, qd, s, h), label)
+        t0 = time.perf_counter()
+        ex = estimate(p, "cv", ci_half_width=hw, max_samples=400_000_000)
+        t_mc = time.perf_counter() - t0
+        r1, c1, _ = timed(p, "analytic")
+        r2, c2, res2 = timed(p, "second_order")
+        ut, cu, _ = timed(p, "unscented")
+        cost["analytic"].append(c1)
+        cost["second_order"].append(c2)
+        cost["unscented"].append(cu)
+        v = res2.details["validity"]
+        rows.append(dict(name=p.name, exact=ex.reliability, hw=ex.half_width, n=ex.samples, t_mc=t_mc,
+                         e1=r1 - ex.reliability, e2=r2 - ex.reliability,
+                         eu=ut - ex.reliability, trusted=v["trusted"], shift=v["r_shift"],
+                         skew=max(abs(x) for x in res2.details["skewness"])))
+        r = rows[-1]
+        print(f"{r['name']:<28} R_exact {r['exact']:.5f} +-{r['hw']:.1e}  first {r['e1']:+.2e}  "
+              f"second {r['e2']:+.2e}  unscented {r['eu']:+.2e}  "
+              f"trusted {r['trusted']!s:<5} shift {r['shift']:+.1e} max|skew| {r['skew']:.2f}  "
+              f"(MC {r['n']:.2e} samples, {r['t_mc']:.1f} s)", flush=True)
     print()
     print("| pose | R exact (±95 %) | first order | second order | unscented | trusted | R shift | max abs skew |")
     print("|---|---|---|---|---|---|---|---|")

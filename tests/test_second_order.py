@@ -295,3 +295,48 @@ def test_second_order_refuses_non_normal_laws_and_unscented_takes_them():
     r = estimate(p, "unscented")
     assert 0 < r.reliability <= 1 and any("non-normal" in n for n in r.notes)
     assert r.details["beta"] == pytest.approx(0.8)
+
+
+# ---------------------------------------------------------------------------- the skew correction
+@pytest.mark.parametrize("case", ["mixed", "linear-dominated", "pure-chi2"])
+def test_quadratic_interval_probability(case):
+    from kinrel.reliability.analytic.secondorder import quadratic_interval_probability
+
+    rng = np.random.default_rng(21)
+    if case == "pure-chi2":  # q = sum u_i^2 (b = 0, B = 2 I): the chi-square(3) law, exactly
+        for lo, hi in ((-np.inf, 4.0), (1.0, 2.5), (0.5, np.inf)):
+            want = stats.chi2(3).cdf(hi) - stats.chi2(3).cdf(lo)
+            assert quadratic_interval_probability(0.0, np.zeros(3), 2 * np.eye(3), lo, hi) == pytest.approx(want, abs=1e-6)
+        return
+    k = 3
+    b = rng.normal(size=k) * (0.3 if case == "mixed" else 3.0)
+    B = rng.normal(size=(k, k))
+    B = B + B.T
+    n = 1_000_000
+    u = rng.normal(size=(n, k))
+    q = 0.2 + u @ b + 0.5 * np.einsum("ni,ij,nj->n", u, B, u)
+    for lo, hi in ((-1.0, 1.0), (-np.inf, 0.5), (0.0, np.inf), (2.0, 5.0)):
+        p = float(((q >= lo) & (q <= hi)).mean())
+        got = quadratic_interval_probability(0.2, b, B, lo, hi)
+        assert abs(got - p) < 4.5 * math.sqrt(p * (1 - p) / n) + 1e-6
+
+
+def test_skew_correction_against_monte_carlo_at_the_stretched_elbow():
+    # joint errors on J2, J3 (1 deg) at the stretched elbow, a slab tight along the direction whose first-order
+    # variance vanishes there: the deviation along it is a skewed quadratic form; first order is off by ~0.02
+    import sys
+
+    sys.path.insert(0, "benchmarks")
+    import kinrel
+    from bench_beyond_first_order import slab_problem
+
+    st = kinrel.load_study("examples/fanuc_lrmate200id7l_insertion.toml")
+    p = slab_problem(st, [0, 50, 35.2, 0, -90, 0], 20.0, 0.3)
+    ex = estimate(p, "mc", samples=1 << 20, seed=5)
+    first = estimate(p, "analytic").reliability
+    r = estimate(p, "second_order")
+    assert abs(first - ex.reliability) > 10 * ex.half_width  # first order fails here
+    assert abs(r.reliability - ex.reliability) < ex.half_width + 1e-3
+    assert abs(r.details["gaussian_reliability"] - ex.reliability) > 5 * ex.half_width  # the Gaussian moments alone do not
+    assert r.details["skew_correction"]["rows"]
+    assert not r.details["validity"]["trusted"]

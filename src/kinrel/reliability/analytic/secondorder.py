@@ -3,28 +3,34 @@
 * :func:`second_order` (estimator ``second_order``): R of the domain under the Gaussian with
   the second-order (quadratic-model) mean and covariance of the deviation
   (:func:`kinrel.uncertainty.propagate_second_order`), by the exact quadrature of
-  :func:`~kinrel.reliability.analytic.gaussian.probability`. The skewness and excess
-  kurtosis of the quadratic model are reported per tool axis, not used in R (a skew
-  correction of R was tried -- a Gauss-Hermite mixture along the most curved parameter
-  direction -- and dropped: with a few nodes it is far off where the conditional R changes
-  sharply along that direction; see docs/beyond-first-order.md).
+  :func:`~kinrel.reliability.analytic.gaussian.probability`, then corrected for skew: each
+  interval row of the domain (box faces, W,P,R bounds, a cylinder's height, ...) whose
+  projection of the quadratic model is skewed gets its exact marginal under that model
+  (a quadratic form in Gaussians, by Gil-Pelaez inversion of its characteristic function)
+  and R is scaled by the ratio to the Gaussian marginal. The skewness and excess kurtosis
+  are reported per tool axis.
 * :func:`validity`: the per-pose indicator of whether the first-order R can be trusted,
   computed without Monte Carlo (see :data:`TRUST_SHIFT`, :data:`TRUST_SKEW`).
 """
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Any
 
 import numpy as np
 
+from kinrel._core.validation import KinrelWarning
 from kinrel.reliability.analytic.gaussian import probability
 from kinrel.reliability.options import SAMPLING_OPTIONS, estimator
 from kinrel.reliability.problem import Problem, ReliabilityResult
 from kinrel.uncertainty.secondorder import SecondOrder, propagate_second_order_checked
 
-__all__ = ["second_order", "first_order_validity", "envelope_warning", "validity", "half_sizes", "TRUST_SHIFT", "TRUST_SKEW"]
+__all__ = ["second_order", "quadratic_interval_probability", "skew_corrected_reliability", "first_order_validity",
+           "envelope_warning", "validity", "half_sizes", "TRUST_SHIFT", "TRUST_SKEW", "ROW_SKEW_MIN"]
 
+#: Rows whose quadratic-model skewness is below this keep their Gaussian marginal (no correction).
+ROW_SKEW_MIN = 0.01
 #: Validity threshold on ``|R_second - R_first|`` (first-order R against the R of the
 #: Gaussian with the second-order moments): above it, the first-order R is not trusted. Calibrated on the FANUC grid of
 #: ``benchmarks/bench_beyond_first_order.py`` against exact Monte Carlo (docs/beyond-first-order.md).
@@ -33,6 +39,116 @@ TRUST_SHIFT = 2e-4
 #: tolerance: a component counts when its second-order sd is at least 10 % of the domain's
 #: smallest half-size (``skew * sd / half_size``).
 TRUST_SKEW = 0.05
+
+def _whitened(so: SecondOrder, errors: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(c (6,), A (6, k), B (6, k, k)) of the quadratic model in whitened parameters u (e = mu + L u, L L^T = Sigma)."""
+    mu = errors.mean
+    L = errors.cholesky() * errors.std[:, None]
+    J, H = so.jacobian, so.hessian
+    c = J @ mu + 0.5 * np.einsum("i,kij,j->k", mu, H, mu)
+    A = (J + np.einsum("kij,j->ki", H, mu)) @ L
+    B = np.einsum("ia,kij,jb->kab", L, H, L)
+    return c, A, B
+
+
+def quadratic_interval_probability(c0: float, b: np.ndarray, Bg: np.ndarray, lo: float, hi: float) -> float:
+    """P(lo <= q <= hi) for ``q = c0 + b . u + 1/2 u^T Bg u``, ``u ~ N(0, I)``: exact (Gil-Pelaez inversion).
+
+    With ``Bg = Q diag(lam) Q^T`` and ``beta = Q^T b`` the characteristic function is
+    ``exp(i t c0) prod_j (1 - i t lam_j)^(-1/2) exp(-t^2 beta_j^2 / (2 (1 - i t lam_j)))`` and
+    ``F(x) = 1/2 - 1/pi int_0^inf Im(exp(-i t x) phi(t)) / t dt``: composite Gauss-Legendre where
+    phi decays like a Gaussian, scipy.integrate.quad for (nearly) pure quadratic forms; to about 1e-6
+    (a KinrelWarning above 1e-5).
+    """
+    from scipy.integrate import quad
+
+    lam, Q = np.linalg.eigh(0.5 * (Bg + Bg.T))
+    beta2 = (Q.T @ b) ** 2
+    sd = float(np.sqrt(beta2.sum() + 0.5 * np.sum(lam**2)))
+    if sd == 0.0:
+        m = c0
+        return float(lo <= m <= hi)
+
+    def log_envelope(t: float) -> float:  # log(|phi(t)| / t)
+        tl2 = (t * lam) ** 2
+        return float(np.sum(-0.25 * np.log1p(tl2) - t * t * beta2 / (2.0 * (1.0 + tl2))) - np.log(t))
+
+    T = 4.0 / sd
+    while log_envelope(T) > -32.0 and T < 512.0 / sd:  # |phi(t)| / t < 1e-14 beyond T
+        T *= 2.0
+    smooth = log_envelope(T) <= -32.0
+    xg, wg = np.polynomial.legendre.leggauss(32)
+
+    def integrand(t: np.ndarray, x: float) -> np.ndarray:
+        z = 1.0 - 1j * np.multiply.outer(t, lam)
+        logphi = 1j * t * (c0 - x) + np.sum(-0.5 * np.log(z) - np.multiply.outer(t * t, beta2) / (2.0 * z), axis=-1)
+        return np.exp(logphi).imag / t
+
+    def panels(x: float, n: int) -> float:
+        edges = np.linspace(0.0, T, n + 1)
+        mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
+        t = (mid[:, None] + half[:, None] * xg[None, :]).ravel()
+        return float(np.sum(integrand(t, x) * np.repeat(half, xg.size) * np.tile(wg, n)))
+
+    mean = c0 + 0.5 * float(np.sum(lam))
+
+    def cdf(x: float) -> float:
+        if abs(x - mean) > 40.0 * sd:  # beyond 40 sd even a chi-square(1) tail is below 1e-13
+            return 1.0 if x > mean else 0.0
+        if smooth:  # Gaussian-like decay: composite Gauss-Legendre, 8 then 16 panels of 32 points
+            coarse, val = panels(x, 8), panels(x, 16)
+            err = abs(val - coarse)
+        else:  # a (nearly) pure quadratic form: slow power-law decay, adaptive quadrature
+            def f(t: float) -> float:
+                return float(integrand(np.array([t]), x)[0]) if t > 0 else float(c0 - x + 0.5 * np.sum(lam))
+
+            val, err = quad(f, 0.0, np.inf, limit=400, epsabs=1e-11, epsrel=1e-9, full_output=1)[:2]
+        if err > 1e-5:
+            warnings.warn(f"second_order: the quadratic-form probability has an integration error {err:.1e}", KinrelWarning,
+                          stacklevel=3)
+        return min(max(0.5 - val / np.pi, 0.0), 1.0)
+
+    up = cdf(hi) if np.isfinite(hi) else 1.0
+    down = cdf(lo) if np.isfinite(lo) else 0.0
+    return max(up - down, 0.0)
+
+
+def skew_corrected_reliability(domain: Any, so: SecondOrder, errors: Any, r_gauss: float) -> tuple[float, dict[str, Any]]:
+    """R with the interval rows' marginals taken from the quadratic model itself (see :func:`second_order`).
+
+    ``R = R_gauss * prod_rows P_quad(row) / P_gauss(row)`` over the domain's interval rows
+    (:func:`~kinrel.reliability.analytic.linearise.linearize`), ``P_quad`` the exact
+    probability of the row under the quadratic model (:func:`quadratic_interval_probability`),
+    ``P_gauss`` that of the Gaussian with the same two moments. Exact when the skew sits in
+    rows that are independent of the rest of the domain (or in one binding row); an
+    approximation otherwise; quadratic blocks (balls, discs, cones) keep their Gaussian form.
+    """
+    from scipy.special import ndtr
+
+    from kinrel.reliability.analytic.linearise import linearize
+
+    _, rows = linearize(domain)
+    c, A, B = _whitened(so, errors)
+    factor, used = 1.0, []
+    for r in rows:
+        g = np.asarray(r.g, float)
+        c0, b, Bg = float(g @ c), g @ A, np.einsum("k,kab->ab", g, B)
+        m = c0 + 0.5 * float(np.trace(Bg))
+        v = float(b @ b + 0.5 * np.sum(Bg * Bg))
+        if v <= 0:
+            continue
+        sd = np.sqrt(v)
+        k3 = float(np.trace(Bg @ Bg @ Bg) + 3.0 * b @ Bg @ b)
+        if abs(k3) / sd**3 < ROW_SKEW_MIN:  # hardly any skew along this row: its Gaussian marginal stands
+            continue
+        pg = float((ndtr((r.hi - m) / sd) if np.isfinite(r.hi) else 1.0) - (ndtr((r.lo - m) / sd) if np.isfinite(r.lo) else 0.0))
+        if pg < 1e-12 or pg > 1.0 - 1e-12:  # the row is (almost) never or always met: nothing to correct
+            continue
+        pq = quadratic_interval_probability(c0, b, Bg, float(r.lo), float(r.hi))
+        factor *= pq / pg
+        used.append({"row": g.tolist(), "gaussian": pg, "quadratic": pq})
+    return float(min(max(r_gauss * factor, 0.0), 1.0)), {"rows": used, "factor": factor}
+
 
 def half_sizes(domain: Any) -> np.ndarray:
     """Half-sizes (6,) of the domain along each deviation axis from 0 (the smaller of the two sides; inf if unbounded).
@@ -112,7 +228,8 @@ def _moment_details(so: SecondOrder) -> dict[str, Any]:
 
 
 @estimator("second_order", ignores=SAMPLING_OPTIONS)
-def second_order(problem: Problem, *, rtol: float = 1e-9, atol: float = 1e-14) -> ReliabilityResult:
+def second_order(problem: Problem, *, rtol: float = 1e-9, atol: float = 1e-14,
+                 skew_correction: bool = True) -> ReliabilityResult:
     """R under the Gaussian with the second-order (quadratic-model) moments of the deviation: an approximation, labelled.
 
     Parameters
@@ -121,6 +238,10 @@ def second_order(problem: Problem, *, rtol: float = 1e-9, atol: float = 1e-14) -
         All-normal error model; any domain except a Predicate.
     rtol, atol : float
         Accuracy of the Gaussian quadrature (as for ``analytic``).
+    skew_correction : bool
+        Take the marginal of each skewed interval row of the domain exactly from the
+        quadratic model (:func:`skew_corrected_reliability`); False: R of the Gaussian with
+        the second-order moments.
 
     The sampling options (``samples``, ``seed``, ...) are accepted and ignored, as for ``analytic``.
 
@@ -128,7 +249,8 @@ def second_order(problem: Problem, *, rtol: float = 1e-9, atol: float = 1e-14) -
     -------
     ReliabilityResult
         ``exact=False``, ``model="second-order (quadratic) model"``; ``details`` holds the
-        first-order R, the moments (mean shift, sigmas, skewness and excess kurtosis per tool
+        first-order R, the Gaussian (uncorrected) R, the rows corrected, the moments (mean
+        shift, sigmas, skewness and excess kurtosis per tool
         axis) and the validity indicator of the first-order R (:func:`validity`).
     """
     problem.errors.require_gaussian("the second_order estimator")
@@ -138,13 +260,16 @@ def second_order(problem: Problem, *, rtol: float = 1e-9, atol: float = 1e-14) -
     so = propagate_second_order_checked(errors, qm)
     res = probability(problem.domain, so.mean, so.cov, rtol=rtol, atol=atol)
     first = probability(problem.domain, so.first_mean, so.first_cov, rtol=rtol, atol=atol)
-    R = float(res.reliability)
-    details: dict[str, Any] = {"first_order_reliability": float(first.reliability), "error_estimate": float(res.error),
-                               **_moment_details(so)}
+    r_gauss = float(res.reliability)
+    R, skew = skew_corrected_reliability(problem.domain, so, errors, r_gauss) if skew_correction else (r_gauss, None)
+    details: dict[str, Any] = {"first_order_reliability": float(first.reliability), "gaussian_reliability": r_gauss,
+                               "error_estimate": float(res.error), "skew_correction": skew, **_moment_details(so)}
     details["validity"] = validity(float(first.reliability), R, so.skewness, so.std, half_sizes(problem.domain))
-    notes = ("approximation: R of the Gaussian with the mean and covariance of the deviation's quadratic Taylor model "
-             "in the parameter errors (exact Hessian, Gaussian inputs); cubic and higher terms, and the skew and "
-             "kurtosis of the deviation, are left out; the orientation domain is read to first order as for analytic",)
+    notes = ("approximation: the deviation's quadratic Taylor model in the parameter errors (exact Hessian, Gaussian "
+             "inputs; cubic and higher terms left out); R of the Gaussian with its mean and covariance"
+             + (", each skewed interval row's marginal taken exactly from the quadratic model (R scaled by the ratio; "
+                "balls, discs and cones keep the Gaussian form)" if skew_correction else "")
+             + "; the orientation domain is read to first order as for analytic",)
     elapsed = time.perf_counter() - t0
     return ReliabilityResult(
         method="second_order", reliability=R, failure_probability=float(res.failure_probability),
