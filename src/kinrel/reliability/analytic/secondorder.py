@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 import warnings
+import weakref
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,8 @@ from kinrel.uncertainty.secondorder import SecondOrder, propagate_second_order_c
 __all__ = ["second_order", "quadratic_interval_probability", "skew_corrected_reliability", "first_order_validity",
            "envelope_warning", "validity", "half_sizes", "TRUST_SHIFT", "TRUST_SKEW", "ROW_SKEW_MIN"]
 
+#: Gauss-Legendre rules (24 and 12 points per panel) of the quadratic-form inversion.
+_GL_RULES = tuple(np.polynomial.legendre.leggauss(n) for n in (24, 12))
 #: Rows whose quadratic-model skewness is below this keep their Gaussian marginal (no correction).
 ROW_SKEW_MIN = 0.01
 #: Validity threshold on ``|R_second - R_first|`` (first-order R against the R of the
@@ -47,7 +50,7 @@ def _whitened(so: SecondOrder, errors: Any) -> tuple[np.ndarray, np.ndarray, np.
     J, H = so.jacobian, so.hessian
     c = J @ mu + 0.5 * np.einsum("i,kij,j->k", mu, H, mu)
     A = (J + np.einsum("kij,j->ki", H, mu)) @ L
-    B = np.einsum("ia,kij,jb->kab", L, H, L)
+    B = L.T @ H @ L
     return c, A, B
 
 
@@ -77,30 +80,31 @@ def quadratic_interval_probability(c0: float, b: np.ndarray, Bg: np.ndarray, lo:
     while log_envelope(T) > -32.0 and T < 512.0 / sd:  # |phi(t)| / t < 1e-14 beyond T
         T *= 2.0
     smooth = log_envelope(T) <= -32.0
-    xg, wg = np.polynomial.legendre.leggauss(32)
-
-    def integrand(t: np.ndarray, x: float) -> np.ndarray:
-        z = 1.0 - 1j * np.multiply.outer(t, lam)
-        logphi = 1j * t * (c0 - x) + np.sum(-0.5 * np.log(z) - np.multiply.outer(t * t, beta2) / (2.0 * z), axis=-1)
-        return np.exp(logphi).imag / t
-
-    def panels(x: float, n: int) -> float:
-        edges = np.linspace(0.0, T, n + 1)
-        mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
-        t = (mid[:, None] + half[:, None] * xg[None, :]).ravel()
-        return float(np.sum(integrand(t, x) * np.repeat(half, xg.size) * np.tile(wg, n)))
-
     mean = c0 + 0.5 * float(np.sum(lam))
+
+    def phi_over_t(t: np.ndarray) -> np.ndarray:  # phi(t) / t without the exp(-i t x) factor
+        z = 1.0 - 1j * np.multiply.outer(t, lam)
+        return np.exp(1j * t * c0 + np.sum(-0.5 * np.log(z) - np.multiply.outer(t * t, beta2) / (2.0 * z), axis=-1)) / t
+
+    rules = []
+    if smooth:  # composite Gauss-Legendre on [0, T]: 16 panels of 24 points, and of 12 for the error estimate
+        edges = np.linspace(0.0, T, 17)
+        mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
+        for xg, wg in _GL_RULES:
+            t = (mid[:, None] + half[:, None] * xg[None, :]).ravel()
+            rules.append((t, phi_over_t(t) * (half[:, None] * wg[None, :]).ravel()))
 
     def cdf(x: float) -> float:
         if abs(x - mean) > 40.0 * sd:  # beyond 40 sd even a chi-square(1) tail is below 1e-13
             return 1.0 if x > mean else 0.0
-        if smooth:  # Gaussian-like decay: composite Gauss-Legendre, 8 then 16 panels of 32 points
-            coarse, val = panels(x, 8), panels(x, 16)
-            err = abs(val - coarse)
+        if smooth:
+            fine, coarse = (float(np.sum((np.exp(-1j * t * x) * w).imag)) for t, w in rules)
+            val, err = fine, abs(fine - coarse)
         else:  # a (nearly) pure quadratic form: slow power-law decay, adaptive quadrature
             def f(t: float) -> float:
-                return float(integrand(np.array([t]), x)[0]) if t > 0 else float(c0 - x + 0.5 * np.sum(lam))
+                if t == 0.0:
+                    return mean - x  # the limit of Im(exp(-i t x) phi(t)) / t
+                return float((np.exp(-1j * t * x) * phi_over_t(np.array([t]))[0]).imag)
 
             val, err = quad(f, 0.0, np.inf, limit=400, epsabs=1e-11, epsrel=1e-9, full_output=1)[:2]
         if err > 1e-5:
@@ -156,6 +160,25 @@ def half_sizes(domain: Any) -> np.ndarray:
     Probed on a log grid of 1e-9 .. 10 (m or rad) along +-e_k (steps of 20 %); 0 when
     the zero deviation itself is outside.
     """
+    key = id(domain)
+    hit = _HALF_SIZES.get(key)
+    if hit is not None and hit[0]() is domain:
+        return hit[1].copy()
+    out = _probe_half_sizes(domain)
+    if len(_HALF_SIZES) >= 64:
+        _HALF_SIZES.clear()
+    try:
+        _HALF_SIZES[key] = (weakref.ref(domain), out)
+    except TypeError:  # not weakly referenceable: not cached
+        pass
+    return out.copy()
+
+
+#: id(domain) -> (weak reference, half-sizes): domains are immutable, a map probes each once.
+_HALF_SIZES: dict[int, tuple[Any, np.ndarray]] = {}
+
+
+def _probe_half_sizes(domain: Any) -> np.ndarray:
     grid = np.geomspace(1e-9, 10.0, 120)
     X = np.zeros((12, grid.size, 6))
     for k in range(6):
