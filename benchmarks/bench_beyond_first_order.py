@@ -85,6 +85,39 @@ def timed(problem: Problem, method: str, repeat: int = 5) -> tuple[float, float,
     return r.reliability, best, r
 
 
+def cv_correlations(problems: list[Problem], n: int = 200_000) -> None:
+    """auto's question: does the quadratic model's indicator correlate more with the exact one than the linear one?
+
+    On the MC's own exact samples (parameters and deviations), the indicators of the exact
+    deviation, of the first-order deviation ``J e`` and of the quadratic model
+    ``J e + 1/2 e^T H e``: their correlations with the exact one and the control variate's
+    variance reduction ``1 / (1 - rho^2)``; and the cost of evaluating the quadratic model per
+    sample against the fused exact kernel (both timed here).
+    """
+    from kinrel.reliability.montecarlo import sample_deviations
+    from kinrel.uncertainty import propagate_second_order
+
+    print()
+    print("| pose | corr(exact, first order) | VRF | corr(exact, quadratic) | VRF | quadratic / exact sample cost |")
+    print("|---|---|---|---|---|---|")
+    for p in problems:
+        t0 = time.perf_counter()
+        x, inside, E = sample_deviations(p, n, seed=3, return_parameters=True)
+        t_exact = time.perf_counter() - t0
+        so = propagate_second_order(p.errors, p.q, limits="ignore")
+        t0 = time.perf_counter()
+        yq = E @ so.jacobian.T + 0.5 * np.einsum("ni,kij,nj->nk", E, so.hessian, E, optimize=True)
+        cq = p.domain.contains(yq)
+        t_quad = time.perf_counter() - t0
+        c1 = p.domain.contains(E @ so.jacobian.T)
+        y = inside.astype(float)
+        r1 = float(np.corrcoef(y, c1.astype(float))[0, 1]) if 0 < y.mean() < 1 else float("nan")
+        r2 = float(np.corrcoef(y, cq.astype(float))[0, 1]) if 0 < y.mean() < 1 else float("nan")
+        vrf = [1 / (1 - r**2) if r**2 < 1 else np.inf for r in (r1, r2)]
+        print(f"| {p.name} | {r1:.4f} | {vrf[0]:.0f} | {r2:.4f} | {vrf[1]:.0f} | "
+              f"{t_quad / t_exact:.1f} |")
+
+
 def _rename(p: Problem, name: str) -> Problem:
     return Problem(p.errors, p.q, p.domain, name)
 
@@ -145,6 +178,11 @@ def main() -> None:
         print(f"  {label:<24} cuts the error >= 5x at {met} of {len(bad)}")
     best = sum(min(abs(r["e2"]), abs(r["eu"])) * 5 <= abs(r["e1"]) for r in bad)
     print(f"  best of the two          cuts the error >= 5x at {best} of {len(bad)}")
+    cv_correlations([Problem(st.errors, np.deg2rad(CONFIGS["extended"]), domain(1.0), "extended x1"),
+                     Problem(st.errors.scaled(20.0), np.deg2rad(CONFIGS["extended"]), domain(20.0), "extended x20"),
+                     Problem(st.errors.scaled(20.0), np.deg2rad(CONFIGS["wrist-2deg"]), domain(20.0), "wrist-2deg x20"),
+                     _rename(slab_problem(st, SLAB_CONFIGS["slab-elbow-0deg"], 20.0, 0.3), "slab-elbow-0deg x20 h0.3mm"),
+                     _rename(slab_problem(st, SLAB_CONFIGS["slab-elbow-2deg"], 20.0, 1.2), "slab-elbow-2deg x20 h1.2mm")])
     trusted = [r for r in rows if r["trusted"]]
     false = [r for r in trusted if abs(r["e1"]) > EPS]
     print(f"validity: {len(trusted)} poses trusted, {len(false)} falsely (|first - exact| > {EPS:g}); "

@@ -242,7 +242,9 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
         ``position_reliability``, ``orientation_reliability`` (1.0 where the domain has no
         such part), ``limiting`` (0 position, 1 orientation), ``position_sigma`` (m, 3) and
         ``orientation_sigma`` (m, 3) per tool axis, ``position_sigma_max`` and
-        ``orientation_sigma_max`` (square roots of the largest eigenvalues), and with
+        ``orientation_sigma_max`` (square roots of the largest eigenvalues),
+        ``first_order_shift`` (second-order minus first-order R: the validity indicator,
+        :mod:`kinrel.reliability.analytic.secondorder`), and with
         ``singularities``: ``condition_number``, ``sigma_min``, ``elbow``, ``wrist``,
         ``shoulder`` (NaN where the robot has no closed form).
     """
@@ -289,11 +291,11 @@ FLOAT_FIELDS = ("reliability", "failure_probability", "analytic_error", "positio
 
 def _first_order_shift(errors: ErrorModel, domain, q: np.ndarray, r_first: np.ndarray) -> np.ndarray:
     """Second-order minus first-order R per configuration (m,): the validity indicator's shift (the envelope layer)."""
-    from kinrel.reliability.analytic.gaussian import probability_batch
-    from kinrel.uncertainty.secondorder import propagate_second_order_checked
+    from kinrel.reliability.analytic.secondorder import first_order_shift_batch
 
-    so = propagate_second_order_checked(errors, errors.model.to_mechanical(q))
-    return probability_batch(domain, so.mean, so.cov).reliability - r_first
+    return first_order_shift_batch(errors, domain, q, r_first)
+
+
 SING_FIELDS = ("condition_number", "sigma_min", "elbow", "wrist", "shoulder")
 
 

@@ -28,16 +28,21 @@ from kinrel.reliability.problem import Problem, ReliabilityResult
 from kinrel.uncertainty.secondorder import SecondOrder, propagate_second_order_checked
 
 __all__ = ["second_order", "quadratic_interval_probability", "skew_corrected_reliability", "first_order_validity",
-           "envelope_warning", "validity", "half_sizes", "TRUST_SHIFT", "TRUST_SKEW", "ROW_SKEW_MIN"]
+           "first_order_shift_batch",
+           "envelope_warning", "validity", "half_sizes", "EPSILON", "TRUST_SHIFT", "TRUST_SKEW", "ROW_SKEW_MIN"]
 
 #: Gauss-Legendre rules (24 and 12 points per panel) of the quadratic-form inversion.
 _GL_RULES = tuple(np.polynomial.legendre.leggauss(n) for n in (24, 12))
 #: Rows whose quadratic-model skewness is below this keep their Gaussian marginal (no correction).
 ROW_SKEW_MIN = 0.01
-#: Validity threshold on ``|R_second - R_first|`` (first-order R against the R of the
-#: Gaussian with the second-order moments): above it, the first-order R is not trusted. Calibrated on the FANUC grid of
-#: ``benchmarks/bench_beyond_first_order.py`` against exact Monte Carlo (docs/beyond-first-order.md).
-TRUST_SHIFT = 2e-4
+#: The accuracy the envelope stands for: first-order R within EPSILON of the exact R.
+EPSILON = 1e-3
+#: Validity threshold on ``|R_second - R_first|`` (the skew-corrected second-order R of
+#: :func:`second_order` against the first-order R, i.e. the estimated first-order error):
+#: above it the first-order R is not trusted. Half of :data:`EPSILON`, as a margin; checked on
+#: the FANUC grid of ``benchmarks/bench_beyond_first_order.py`` against exact Monte Carlo
+#: (docs/beyond-first-order.md: no pose off by more than EPSILON was marked trusted).
+TRUST_SHIFT = 0.5 * EPSILON
 #: Validity threshold on the largest |skewness| of a deviation component, relative to the
 #: tolerance: a component counts when its second-order sd is at least 10 % of the domain's
 #: smallest half-size (``skew * sd / half_size``).
@@ -223,11 +228,29 @@ def first_order_validity(problem: Problem, *, rtol: float = 1e-9, atol: float = 
         return {"trusted": None, "reason": "non-normal laws"}
     qm = problem.model.to_mechanical(problem.q)
     so = propagate_second_order_checked(problem.errors, qm)
-    r2 = float(probability(problem.domain, so.mean, so.cov, rtol=rtol, atol=atol).reliability)
+    r2g = float(probability(problem.domain, so.mean, so.cov, rtol=rtol, atol=atol).reliability)
+    r2 = skew_corrected_reliability(problem.domain, so, problem.errors, r2g)[0]
     r1 = float(probability(problem.domain, so.first_mean, so.first_cov, rtol=rtol, atol=atol).reliability)
     out = validity(r1, r2, so.skewness, so.std, half_sizes(problem.domain))
     out.update(first_order_reliability=r1, second_order_reliability=r2)
     return out
+
+
+def first_order_shift_batch(errors: Any, domain: Any, q: np.ndarray, r_first: np.ndarray) -> np.ndarray:
+    """Skew-corrected second-order R minus first-order R at configurations ``q`` (m, n) (user convention, checked).
+
+    The maps' envelope layer (:func:`validity` on each cell, its shift part): the Gaussian
+    second-order R of all cells in one batch, the skew correction cell by cell.
+    """
+    from kinrel.reliability.analytic.gaussian import probability_batch
+
+    so = propagate_second_order_checked(errors, errors.model.to_mechanical(q))
+    r2 = np.array(probability_batch(domain, so.mean, so.cov).reliability, dtype=float)
+    for i in range(q.shape[0]):
+        one = SecondOrder(so.pose[i], so.jacobian[i], so.hessian[i], so.first_mean[i], so.first_cov[i], so.mean[i],
+                          so.cov[i], so.cumulant3[i], so.cumulant4[i], so.names)
+        r2[i] = skew_corrected_reliability(domain, one, errors, float(r2[i]))[0]
+    return r2 - np.asarray(r_first, dtype=float)
 
 
 def envelope_warning(v: dict[str, Any]) -> str | None:
