@@ -340,3 +340,34 @@ def test_skew_correction_against_monte_carlo_at_the_stretched_elbow():
     assert abs(r.details["gaussian_reliability"] - ex.reliability) > 5 * ex.half_width  # the Gaussian moments alone do not
     assert r.details["skew_correction"]["rows"]
     assert not r.details["validity"]["trusted"]
+
+
+@pytest.mark.parametrize("shape", [0.5, 1.0, 2.0, 5.0, 30.0])
+def test_generalized_normal_kernel_quantile(shape):
+    # the Numba quantile at Gaussian copula values against scipy's inverse incomplete gamma functions
+    from scipy import special as sp
+
+    from kinrel._numba.special import GENNORM, law_quantile
+
+    scale = 1.3
+    par = np.array([scale, shape, math.lgamma(1 / shape), 0, 0, 0, 0])
+    ys = np.concatenate([np.linspace(-8.5, 8.5, 171), [1e-3, -1e-3, 0.3]])
+    for y in ys:
+        a, tail = 1 / shape, 2 * sp.ndtr(-abs(y))
+        t = sp.gammainccinv(a, tail) if tail < 0.5 else sp.gammaincinv(a, sp.erf(abs(y) / math.sqrt(2)))
+        want = math.copysign(scale * t**a, y)
+        assert law_quantile(GENNORM, par, y) == pytest.approx(want, rel=1e-12, abs=0.0)
+
+
+def test_generalized_normal_in_monte_carlo():
+    # a linear deviation (tool translation) with a Laplace-like law: R of a slab is the law's own probability
+    m = get_robot("puma560")
+    lw = GeneralizedNormal(1e-3, 1.2)
+    em = ErrorModel.from_spec(m, laws={"tool_x": lw}, sigma={"tool_y": 1e-3})
+    h = 1.5e-3
+    p = Problem(em, np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.1]), D.Box(lower=[-h, -1, -1], upper=[h, 1, 1]))
+    want = stats.gennorm(1.2, scale=lw.scale).cdf(h) - stats.gennorm(1.2, scale=lw.scale).cdf(-h)
+    r = estimate(p, "mc", samples=1 << 20, seed=2, confidence=0.999)
+    assert r.ci[0] <= want <= r.ci[1]
+    ut = estimate(p, "unscented")  # exact moments of a linear deviation, Gaussian shape: an approximation
+    assert ut.details["cov"][0][0] == pytest.approx(lw.std**2, rel=1e-12)

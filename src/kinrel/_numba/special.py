@@ -9,7 +9,9 @@
 * :func:`law_quantile` — the marginal quantile of a law at a Gaussian copula value ``y``
   (``u = Phi(y)``; both ``Phi(y)`` and ``Phi(-y)`` are used so the upper tail keeps its
   precision): normal, uniform, truncated normal (inverse CDF), two-component normal mixture
-  (safeguarded Newton/bisection on its CDF).
+  (safeguarded Newton/bisection on its CDF), generalised normal (``|x / s|^shape`` is a
+  Gamma(1/shape) variable: safeguarded Newton on the regularised incomplete gamma function,
+  series below ``a + 1``, Lentz's continued fraction above).
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import numba as nb
 import numpy as np
 
 # law codes
-NORMAL, UNIFORM, TRUNCNORM, MIXTURE = 0, 1, 2, 3
+NORMAL, UNIFORM, TRUNCNORM, MIXTURE, GENNORM = 0, 1, 2, 3, 4
 
 SQRT2 = math.sqrt(2.0)
 SQRT2PI = math.sqrt(2.0 * math.pi)
@@ -118,14 +120,111 @@ def _mixture_quantile(w, m1, m2, s1, s2, u, uc):
 
 
 @nb.njit(cache=True)
+def _gamma_pq(a, s, lga):
+    """(P(a, x), Q(a, x)) at ``x = exp(s)``, the regularised incomplete gamma functions (``lga = lgamma(a)``).
+
+    Given the logarithm so that tiny x (x^a not representable as x) keep their precision.
+    """
+    x = math.exp(s)
+    lead = math.exp(a * s - x - lga)
+    if x < a + 1.0:  # series for P
+        term = 1.0 / a
+        tot = term
+        n = a
+        for _ in range(1000):
+            n += 1.0
+            term *= x / n
+            tot += term
+            if abs(term) < abs(tot) * 1e-17:
+                break
+        p = tot * lead
+        return p, 1.0 - p
+    # continued fraction for Q (modified Lentz)
+    tiny = 1e-300
+    b = x + 1.0 - a
+    c = 1.0 / tiny
+    d = 1.0 / b
+    h = d
+    for i in range(1, 1000):
+        an = -i * (i - a)
+        b += 2.0
+        d = an * d + b
+        if abs(d) < tiny:
+            d = tiny
+        c = b + an / c
+        if abs(c) < tiny:
+            c = tiny
+        d = 1.0 / d
+        delta = d * c
+        h *= delta
+        if abs(delta - 1.0) < 1e-16:
+            break
+    q = lead * h
+    return 1.0 - q, q
+
+
+@nb.njit(cache=True)
+def _gamma_log_quantile(a, lga, target, upper):
+    """log t with Q(a, t) = target (``upper``) or P(a, t) = target, by safeguarded Newton on log t."""
+    if target <= 0.0:
+        return np.inf if upper else -np.inf
+    lo = -1e6
+    hi = math.log(a + 60.0 + 60.0 * math.sqrt(a) + 1e3)
+    # start: the lower-tail power law P ~ t^a / Gamma(a + 1), or the mean
+    if not upper and target < 0.5:
+        s = (math.log(target) + math.lgamma(a + 1.0)) / a
+    else:
+        s = math.log(a)
+    if not (lo < s < hi):
+        s = 0.5 * (lo + hi)
+    for _ in range(300):
+        p, q = _gamma_pq(a, s, lga)
+        f = (q - target) if upper else (p - target)
+        dens = math.exp(a * s - math.exp(s) - lga)  # d/ds of P (of Q: its negative)
+        fp = -dens if upper else dens
+        if (f < 0.0) != upper:  # the root lies above s
+            lo = s
+        else:
+            hi = s
+        if f == 0.0:
+            return s
+        sn = s - f / fp if fp != 0.0 else 0.5 * (lo + hi)
+        if not (lo < sn < hi):
+            sn = 0.5 * (lo + hi)
+        if abs(sn - s) <= 1e-15 * max(1.0, abs(s)):
+            return sn
+        s = sn
+        if hi - lo <= 1e-15 * max(1.0, abs(s)):
+            break
+    return s
+
+
+@nb.njit(cache=True)
+def gennorm_quantile(scale, shape, lga, y):
+    """Generalised normal deviation at Gaussian copula value ``y`` (``lga = lgamma(1 / shape)``)."""
+    a = 1.0 / shape
+    ay = abs(y)
+    tail = 2.0 * ndtrc(ay)  # P(|x| > t), accurate in the tail
+    if tail < 0.5:
+        s = _gamma_log_quantile(a, lga, tail, True)
+    else:
+        s = _gamma_log_quantile(a, lga, math.erf(ay / SQRT2), False)  # P(|x| <= t) = 1 - tail, accurate near 0
+    x = scale * math.exp(a * s)  # |x / scale|^shape = t
+    return x if y >= 0.0 else -x
+
+
+@nb.njit(cache=True)
 def law_quantile(code, par, y):
     """Deviation of a law (``code``, parameters ``par``) at Gaussian copula value ``y``.
 
     par layout: normal (sigma); uniform (half_width); truncnorm (sigma, a, b, Phi(a), Phi(b),
-    Phi(-a), Phi(-b)) with a, b in sigma units; mixture (w, m1, m2, s1, s2).
+    Phi(-a), Phi(-b)) with a, b in sigma units; mixture (w, m1, m2, s1, s2); generalised normal
+    (scale, shape, lgamma(1 / shape)).
     """
     if code == NORMAL:
         return par[0] * y
+    if code == GENNORM:
+        return gennorm_quantile(par[0], par[1], par[2], y)
     u = ndtr(y)
     uc = ndtr(-y)
     if code == UNIFORM:

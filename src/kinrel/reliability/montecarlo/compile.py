@@ -19,6 +19,7 @@ in a map.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -27,14 +28,14 @@ from numpy.typing import ArrayLike
 from scipy.special import ndtr as sndtr
 
 from kinrel._core.validation import KinrelError
-from kinrel._numba.special import MIXTURE, NORMAL, TRUNCNORM, UNIFORM
+from kinrel._numba.special import GENNORM, MIXTURE, NORMAL, TRUNCNORM, UNIFORM
 from kinrel.domains import Domain
 from kinrel.geometry.kinematics import fk, parameter_jacobian
 from kinrel.geometry.model import CONST, RX, RY, RZ
 from kinrel.geometry.rotations import invert_transform
 from kinrel.reliability.analytic.linearise import linearize
 from kinrel.reliability.problem import Problem
-from kinrel.uncertainty.errormodel import ErrorModel, Mixture, Normal, TruncatedNormal, Uniform
+from kinrel.uncertainty.errormodel import ErrorModel, GeneralizedNormal, Mixture, Normal, TruncatedNormal, Uniform
 
 __all__ = ["Fixed", "BatchChain", "Compiled", "batch_chain", "compile_errors", "law_arrays", "encode_domain",
            "linear_domain"]
@@ -212,9 +213,11 @@ def law_arrays(laws: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
         elif isinstance(lw, Mixture):
             codes[j] = MIXTURE
             par[j, :5] = [lw.weight, lw.means[0], lw.means[1], lw.sigmas[0], lw.sigmas[1]]
-        else:  # the generalised normal law: no Numba quantile yet
-            raise KinrelError(f"error model: the Monte Carlo kernels cannot sample the {type(lw).__name__} law yet; "
-                              "use --method unscented, or ErrorModel.sample (the NumPy reference sampler)")
+        elif isinstance(lw, GeneralizedNormal):
+            codes[j] = GENNORM
+            par[j, :3] = [lw.scale, lw.shape, math.lgamma(1.0 / lw.shape)]
+        else:  # pragma: no cover - ErrorModel validates its laws
+            raise KinrelError(f"error model: law {type(lw).__name__} has no kernel encoding")
     return codes, par
 
 
