@@ -324,14 +324,14 @@ def test_quadratic_interval_probability(case):
 def test_skew_correction_against_monte_carlo_at_the_stretched_elbow():
     # joint errors on J2, J3 (1 deg) at the stretched elbow, a slab tight along the direction whose first-order
     # variance vanishes there: the deviation along it is a skewed quadratic form; first order is off by ~0.02
-    import sys
+    from kinrel.uncertainty import propagate
 
-    sys.path.insert(0, "benchmarks")
-    import kinrel
-    from bench_beyond_first_order import slab_problem
-
-    st = kinrel.load_study("examples/fanuc_lrmate200id7l_insertion.toml")
-    p = slab_problem(st, [0, 50, 35.2, 0, -90, 0], 20.0, 0.3)
+    model = get_robot("fanuc_lrmate200id7l")
+    em = ErrorModel.from_spec(model, sigma={"theta_2": np.deg2rad(1.0), "theta_3": np.deg2rad(1.0)})
+    q = np.deg2rad([0, 50, 35.2, 0, -90, 0])
+    V = np.linalg.eigh(propagate(em, q, limits="ignore").cov[:3, :3])[1][:, [1, 0, 2]]
+    V[:, 2] *= np.linalg.det(V)
+    p = Problem(em, q, D.Box(half_widths=[0.3e-3, 1.0, 1.0], rotation=V))
     ex = estimate(p, "mc", samples=1 << 20, seed=5)
     first = estimate(p, "analytic").reliability
     r = estimate(p, "second_order")
@@ -371,3 +371,65 @@ def test_generalized_normal_in_monte_carlo():
     assert r.ci[0] <= want <= r.ci[1]
     ut = estimate(p, "unscented")  # exact moments of a linear deviation, Gaussian shape: an approximation
     assert ut.details["cov"][0][0] == pytest.approx(lw.std**2, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------- validity: assess and maps
+def test_validity_trusts_a_linear_pose_and_flags_the_stretched_elbow_slab():
+    from kinrel.reliability.analytic.secondorder import TRUST_SHIFT, envelope_warning, first_order_validity
+    from kinrel.uncertainty import propagate
+
+    m = get_robot("puma560")
+    em = ErrorModel.from_spec(m, sigma={f"tool_{a}": 1e-3 for a in "xyz"})
+    v = first_order_validity(Problem(em, np.array([0.3, 0.5, -0.4, 0.2, 0.6, -0.1]), D.Sphere(2e-3)))
+    assert v["trusted"] and envelope_warning(v) is None
+    model = get_robot("fanuc_lrmate200id7l")
+    em = ErrorModel.from_spec(model, sigma={"theta_2": np.deg2rad(1.0), "theta_3": np.deg2rad(1.0)})
+    q = np.deg2rad([0, 50, 35.2, 0, -90, 0])
+    V = np.linalg.eigh(propagate(em, q, limits="ignore").cov[:3, :3])[1][:, [1, 0, 2]]
+    V[:, 2] *= np.linalg.det(V)
+    p = Problem(em, q, D.Box(half_widths=[0.6e-3, 1.0, 1.0], rotation=V))
+    v = first_order_validity(p)
+    ex = estimate(p, "mc", samples=1 << 18, seed=9)
+    first = estimate(p, "analytic").reliability
+    assert abs(first - ex.reliability) > 1e-2 and not v["trusted"] and abs(v["r_shift"]) > TRUST_SHIFT
+    assert v["r_shift"] == pytest.approx(ex.reliability - first, abs=3 * ex.half_width)  # the shift estimates the error
+    assert "outside the first-order envelope" in envelope_warning(v)
+
+
+def test_assess_cli_reports_the_envelope(capsys, tmp_path):
+    import json
+
+    from kinrel.cli import main
+    from kinrel.reliability import problems
+    from kinrel.reliability.analytic.secondorder import first_order_validity
+    from kinrel.study.files import load_study
+
+    main(["assess", "examples/fanuc_lrmate200id7l_insertion.toml", "--json"])
+    recs = json.loads(capsys.readouterr().out)["results"]
+    assert all(r["first_order_validity"]["trusted"] for r in recs)
+    study = tmp_path / "elbow.toml"
+    study.write_text('[study]\nname = "elbow"\n[robot]\nname = "fanuc_lrmate200id7l"\n[errors.sigma_deg]\ntheta_2 = 3.0\n'
+                     'theta_3 = 3.0\n[[targets]]\nname = "elbow2"\njoints_deg = [0, 50, 33.2, 0, -123.2, 0]\n'
+                     '[tolerance.position]\ntype = "sphere"\nradius_mm = 60.0\n')
+    main(["assess", str(study)])
+    out = capsys.readouterr().out
+    v = first_order_validity(problems(load_study(str(study)))[0])
+    assert ("outside the first-order envelope" in out) is (not v["trusted"])
+    main(["assess", str(study), "--method", "mc", "--samples", "4096"])
+    assert "first-order envelope" not in capsys.readouterr().out  # the warning is the analytic method's
+
+
+def test_map_envelope_layer():
+    import kinrel
+    from kinrel.reliability.analytic.secondorder import TRUST_SHIFT, first_order_validity
+    from kinrel.workspace.maps import joint_map
+
+    st = kinrel.load_study("examples/fanuc_lrmate200id7l_insertion.toml")
+    em = st.errors.scaled(20.0)
+    q0 = np.deg2rad([0, 50, 20, 0, -110, 0])
+    m = joint_map(em, st.tolerance, q0, joints=(1, 2), ranges=np.deg2rad([[20, 60], [0, 30]]), sizes=(3, 2))
+    assert m.first_order_shift.shape == m.reliability.shape == (3, 2)
+    assert np.array_equal(m.envelope, m.reachable & (np.abs(m.first_order_shift) <= TRUST_SHIFT))
+    i, j = 1, 1
+    v = first_order_validity(Problem(em, m.q[i, j], st.tolerance))  # the one-pose path
+    assert m.first_order_shift[i, j] == pytest.approx(v["r_shift"], abs=1e-9)
