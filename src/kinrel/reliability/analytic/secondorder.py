@@ -9,8 +9,10 @@
   (a quadratic form in Gaussians, by Gil-Pelaez inversion of its characteristic function)
   and R is scaled by the ratio to the Gaussian marginal. The skewness and excess kurtosis
   are reported per tool axis.
-* :func:`validity`: the per-pose indicator of whether the first-order R can be trusted,
-  computed without Monte Carlo (see :data:`TRUST_SHIFT`, :data:`TRUST_SKEW`).
+* :func:`validity`, :func:`first_order_validity`, :func:`first_order_shift_batch`: the
+  per-pose indicator of whether the first-order R can be trusted, computed without Monte
+  Carlo (see :data:`TRUST_SHIFT`, :data:`TRUST_SKEW`; docs/beyond-first-order.md has the
+  measured threshold).
 """
 from __future__ import annotations
 
@@ -28,8 +30,7 @@ from kinrel.reliability.problem import Problem, ReliabilityResult
 from kinrel.uncertainty.secondorder import SecondOrder, propagate_second_order_checked
 
 __all__ = ["second_order", "quadratic_interval_probability", "skew_corrected_reliability", "first_order_validity",
-           "first_order_shift_batch",
-           "envelope_warning", "validity", "half_sizes", "EPSILON", "TRUST_SHIFT", "TRUST_SKEW", "ROW_SKEW_MIN"]
+           "first_order_shift_batch", "envelope_warning", "validity", "half_sizes", "EPSILON", "TRUST_SHIFT", "TRUST_SKEW", "ROW_SKEW_MIN"]
 
 #: Gauss-Legendre rules (24 and 12 points per panel) of the quadratic-form inversion.
 _GL_RULES = tuple(np.polynomial.legendre.leggauss(n) for n in (24, 12))
@@ -43,10 +44,11 @@ EPSILON = 1e-3
 #: the FANUC grid of ``benchmarks/bench_beyond_first_order.py`` against exact Monte Carlo
 #: (docs/beyond-first-order.md: no pose off by more than EPSILON was marked trusted).
 TRUST_SHIFT = 0.5 * EPSILON
-#: Validity threshold on the largest |skewness| of a deviation component, relative to the
-#: tolerance: a component counts when its second-order sd is at least 10 % of the domain's
-#: smallest half-size (``skew * sd / half_size``).
+#: Validity guard on the skew the row correction does not see: the largest
+#: ``|skewness_k| * sd_k / half_size_k`` over the deviation axes (the skewness weighted by the
+#: axis's spread relative to the domain's half-size along it) must not exceed it.
 TRUST_SKEW = 0.05
+
 
 def _whitened(so: SecondOrder, errors: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(c (6,), A (6, k), B (6, k, k)) of the quadratic model in whitened parameters u (e = mu + L u, L L^T = Sigma)."""
