@@ -70,8 +70,6 @@ def quadratic_interval_probability(c0: float, b: np.ndarray, Bg: np.ndarray, lo:
     phi decays like a Gaussian, scipy.integrate.quad for (nearly) pure quadratic forms; to about 1e-6
     (a KinrelWarning above 1e-5).
     """
-    from scipy.integrate import quad
-
     lam, Q = np.linalg.eigh(0.5 * (Bg + Bg.T))
     beta2 = (Q.T @ b) ** 2
     sd = float(np.sqrt(beta2.sum() + 0.5 * np.sum(lam**2)))
@@ -108,6 +106,8 @@ def quadratic_interval_probability(c0: float, b: np.ndarray, Bg: np.ndarray, lo:
             fine, coarse = (float(np.sum((np.exp(-1j * t * x) * w).imag)) for t, w in rules)
             val, err = fine, abs(fine - coarse)
         else:  # a (nearly) pure quadratic form: slow power-law decay, adaptive quadrature
+            from scipy.integrate import quad  # only here: the assess path imports scipy.special alone
+
             def f(t: float) -> float:
                 if t == 0.0:
                     return mean - x  # the limit of Im(exp(-i t x) phi(t)) / t
