@@ -193,10 +193,12 @@ def test_unscented_is_exact_on_a_linear_deviation():
     assert np.allclose(ut.cov[:3, :3], em.covariance, rtol=1e-10, atol=1e-18)
 
 
-def test_exact_deviations_match_perturbed_models():
-    m = get_robot("fanuc_lrmate200id7l")
-    em = ErrorModel.from_spec(m, groups={"encoder": 1e-3, "manufacturing": 1e-4, "misalignment": 1e-3})
-    q = np.deg2rad([10, 40, 10, 20, -90, 30])
+@pytest.mark.parametrize("robot", ["fanuc_lrmate200id7l", "franka_panda", "urdf"])
+def test_exact_deviations_match_perturbed_models(robot):
+    m = _urdf_model() if robot == "urdf" else get_robot(robot)
+    em = ErrorModel.from_spec(m, groups={"encoder": 1e-3, "manufacturing": 1e-4, "misalignment": 1e-3, "tool": 1e-4,
+                                         "base": 1e-4})
+    q = np.deg2rad([10, 40, 10, 20, -90, 30, 15])[: m.n]
     rng = np.random.default_rng(2)
     E = 3 * rng.normal(size=(3, em.size)) * em.std
     got = exact_deviations_checked(em, m.to_mechanical(q), E)

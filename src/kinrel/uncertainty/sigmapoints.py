@@ -19,14 +19,15 @@ correlation): an approximation, labelled as such by the estimators.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from kinrel._core.validation import KinrelError, check_positive
-from kinrel.geometry.kinematics import fk_chain, fk_checked
+from kinrel.geometry.kinematics import fk_checked
+from kinrel.geometry.model import CONST
 from kinrel.geometry.rotations import matrix_to_rotvec
 from kinrel.uncertainty.errormodel import ErrorModel, GeneralizedNormal, Mixture, Normal, TruncatedNormal, Uniform
 
@@ -60,7 +61,10 @@ def law_kurtosis(law: Any) -> float:
 
 
 def exact_deviations_checked(error_model: ErrorModel, qm: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """Exact deviations ``(dp, dw)`` (N, 6) at one configuration ``qm`` (n,) (mechanical) for parameter errors E (N, k)."""
+    """Exact deviations ``(dp, dw)`` (N, 6) at one configuration ``qm`` (n,) (mechanical) for parameter errors E (N, k).
+
+    The elementary chain multiplied out for all N parameter vectors at once (NumPy, (N, 4, 4) per elementary).
+    """
     model = error_model.model
     keep = np.zeros(len(model.parameter_names), dtype=bool)
     idx = error_model.indices
@@ -68,18 +72,31 @@ def exact_deviations_checked(error_model: ErrorModel, qm: np.ndarray, E: np.ndar
     ch = model.chain(keep)
     col = np.full(len(model.parameter_names), -1, dtype=np.int64)
     col[idx] = np.arange(len(idx))
-    ecol = np.where(ch.params >= 0, col[np.maximum(ch.params, 0)], -1)
-    sel = ecol >= 0
+    E = np.asarray(E, dtype=np.float64)
+    N = E.shape[0]
+    T = np.broadcast_to(np.eye(4), (N, 4, 4)).copy()
+    for e in range(ch.size):
+        kind = int(ch.kinds[e])
+        if kind == CONST:
+            T = T @ ch.consts[ch.const_index[e]]
+            continue
+        v = np.full(N, ch.values[e] + (qm[ch.joints[e]] if ch.joints[e] >= 0 else 0.0))
+        p = int(ch.params[e])
+        if p >= 0 and col[p] >= 0:
+            v = v + E[:, col[p]]
+        if kind < 3:  # translation along axis `kind`: T <- T Tx(v)
+            T[:, :3, 3] += T[:, :3, kind] * v[:, None]
+            continue
+        i, j = ((1, 2), (2, 0), (0, 1))[kind - 3]  # rotation about axis kind - 3 mixes columns i, j
+        c, sn = np.cos(v)[:, None], np.sin(v)[:, None]
+        ci, cj = T[:, :3, i].copy(), T[:, :3, j].copy()
+        T[:, :3, i] = ci * c + cj * sn
+        T[:, :3, j] = cj * c - ci * sn
     T0 = fk_checked(model, qm)
     Rt, p0 = T0[:3, :3].T, T0[:3, 3]
-    q1 = np.ascontiguousarray(qm.reshape(1, -1))
-    out = np.empty((E.shape[0], 6))
-    for r in range(E.shape[0]):
-        vals = ch.values.copy()
-        vals[sel] += E[r, ecol[sel]]
-        T = fk_chain(replace(ch, values=vals), q1)[0]
-        out[r, :3] = Rt @ (T[:3, 3] - p0)
-        out[r, 3:] = matrix_to_rotvec(Rt @ T[:3, :3])
+    out = np.empty((N, 6))
+    out[:, :3] = (T[:, :3, 3] - p0) @ Rt.T
+    out[:, 3:] = matrix_to_rotvec(Rt @ T[:, :3, :3])
     return out
 
 
