@@ -242,7 +242,9 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
         ``position_reliability``, ``orientation_reliability`` (1.0 where the domain has no
         such part), ``limiting`` (0 position, 1 orientation), ``position_sigma`` (m, 3) and
         ``orientation_sigma`` (m, 3) per tool axis, ``position_sigma_max`` and
-        ``orientation_sigma_max`` (square roots of the largest eigenvalues), and with
+        ``orientation_sigma_max`` (square roots of the largest eigenvalues),
+        ``first_order_shift`` (second-order minus first-order R: the validity indicator,
+        :mod:`kinrel.reliability.analytic.secondorder`), and with
         ``singularities``: ``condition_number``, ``sigma_min``, ``elbow``, ``wrist``,
         ``shoulder`` (NaN where the robot has no closed form).
     """
@@ -268,6 +270,7 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
     out["limiting"] = np.where(rp <= ro, 0, 1).astype(np.int8)
     out["position_sigma"] = d.position_sigma
     out["orientation_sigma"] = d.orientation_sigma
+    out["first_order_shift"] = _first_order_shift(errors, domain, q, full.reliability)
     out["position_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.position_cov)[..., -1], 0, None))
     out["orientation_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.orientation_cov)[..., -1], 0, None))
     if singularities:
@@ -283,7 +286,16 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
 
 #: The (m,) float fields of :func:`evaluate_checked` (``parts=True``) and its dexterity fields.
 FLOAT_FIELDS = ("reliability", "failure_probability", "analytic_error", "position_reliability",
-                "orientation_reliability", "position_sigma_max", "orientation_sigma_max")
+                "orientation_reliability", "position_sigma_max", "orientation_sigma_max", "first_order_shift")
+
+
+def _first_order_shift(errors: ErrorModel, domain, q: np.ndarray, r_first: np.ndarray) -> np.ndarray:
+    """Second-order minus first-order R per configuration (m,): the validity indicator's shift (the envelope layer)."""
+    from kinrel.reliability.analytic.secondorder import first_order_shift_batch
+
+    return first_order_shift_batch(errors, domain, q, r_first)
+
+
 SING_FIELDS = ("condition_number", "sigma_min", "elbow", "wrist", "shoulder")
 
 
