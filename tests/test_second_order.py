@@ -429,7 +429,11 @@ def test_map_envelope_layer():
     st = kinrel.load_study("examples/fanuc_lrmate200id7l_insertion.toml")
     em = st.errors.scaled(20.0)
     q0 = np.deg2rad([0, 50, 20, 0, -110, 0])
-    m = joint_map(em, st.tolerance, q0, joints=(1, 2), ranges=np.deg2rad([[20, 60], [0, 30]]), sizes=(3, 2))
+    plain = joint_map(em, st.tolerance, q0, joints=(1, 2), ranges=np.deg2rad([[20, 60], [0, 30]]), sizes=(3, 2))
+    assert plain.first_order_shift is None and plain.envelope is None  # off by default: it costs several times R
+    m = joint_map(em, st.tolerance, q0, joints=(1, 2), ranges=np.deg2rad([[20, 60], [0, 30]]), sizes=(3, 2),
+                  validity=True)
+    assert np.array_equal(m.reliability, plain.reliability, equal_nan=True)
     assert m.first_order_shift.shape == m.reliability.shape == (3, 2)
     assert np.array_equal(m.envelope, m.reachable & (np.abs(m.first_order_shift) <= TRUST_SHIFT))
     i, j = 1, 1

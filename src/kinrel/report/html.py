@@ -23,6 +23,7 @@ import numpy as np
 from kinrel import __version__
 from kinrel._core.validation import KinrelError
 from kinrel.reliability import ReliabilityResult
+from kinrel.reliability.analytic.secondorder import TRUST_SHIFT
 from kinrel.report.clouds import pose_cloud_panel, pose_cloud_views
 from kinrel.report.comparison import (
     INSET_RATIO,
@@ -396,6 +397,9 @@ def _one_map(run: StudyRun, m, figs: _Figures, r_min, keep) -> str:
     study = run.study
     tol = _tolerance_short(study)
     excluded = None if m.excluded is None else np.asarray(m.excluded).T
+    env = m.envelope
+    untrusted = None if env is None else (np.asarray(m.reachable) & ~np.asarray(env)).T
+    ut_label = f"first order not trusted (|R₂ − R₁| > {TRUST_SHIFT:.0e})"
     # arrays are (n0, n1) with axis 0 the first coordinate: the first coordinate on x (θ2 / World X)
     R, mask = m.reliability.T, ~m.reachable.T
     if m.kind == "joints":
@@ -406,7 +410,8 @@ def _one_map(run: StudyRun, m, figs: _Figures, r_min, keep) -> str:
         fixed = ", ".join(f"J{k + 1} = {q[k]:.0f}°" for k in range(q.size) if k + 1 not in js)
         ref = map_reference(study)
         title = f"Joint map at “{ref}”: {fixed}\nΩ: {tol}"
-        fig = reliability_map(x, y, R, mask=mask, excluded=excluded, xlabel=xl, ylabel=yl, r_min=r_min, title=title)
+        fig = reliability_map(x, y, R, mask=mask, excluded=excluded, xlabel=xl, ylabel=yl, r_min=r_min, title=title,
+                              untrusted=untrusted, untrusted_label=ut_label)
         what = ("two-joint map (the paper's Figure 9, as a colour map), the other joints fixed at the reference "
                 f"target “{ref}”; grey hatched cells leave the joint limits")
     else:
@@ -422,13 +427,17 @@ def _one_map(run: StudyRun, m, figs: _Figures, r_min, keep) -> str:
         title = (f"Workspace map, {plane}\ntool W, P, R = {vec(w, 180 / math.pi, '.0f')}°; Ω: {tol}")
         circles, boxes = _plane_overlays(m, keep)
         fig = reliability_map(x, y, R, mask=mask, excluded=excluded, xlabel=xl, ylabel=yl, r_min=r_min, title=title,
-                              equal_aspect=True, circles=circles, boxes=boxes)
+                              equal_aspect=True, circles=circles, boxes=boxes, untrusted=untrusted,
+                              untrusted_label=ut_label)
         what = (f"workspace map (the paper's Figure 17) over the {plane}; every cell takes its most reliable IK "
                 "branch that stays out of the keep-out; grey hatched cells have no IK solution")
     summ = m.summary(r_min)
     rows = [["cells (reachable)", f"{summ['cells']} ({summ['reachable']})"], ["method", m.method]]
     if m.excluded is not None:
         rows.append(["excluded by the keep-out", f"{int(np.sum(m.excluded))}"])
+    if env is not None:
+        rows.append(["first order trusted (operational envelope)",
+                     f"{int(np.sum(env))} of {int(np.sum(m.reachable))} reachable cells"])
     if summ["reachable"]:
         b = summ["best"]
         i, j = b["index"]
@@ -442,6 +451,10 @@ def _one_map(run: StudyRun, m, figs: _Figures, r_min, keep) -> str:
         rows.append([f"cells with R ≥ {r_min:g}", f"{summ['region']['cells']} "
                      f"({100 * summ['region']['fraction_of_reachable']:.1f} % of reachable)"])
     ko = "" if keep is None else f" Pale red cells are excluded by the keep-out ({keep.describe()})."
+    if untrusted is not None:
+        ko += (f" Cross-hatched cells lie outside the first-order operational envelope: there the second-order R "
+               f"differs from the first-order R by more than {TRUST_SHIFT:.0e} (or the skew guard fails), so the "
+               "first-order value should be checked by Monte Carlo or read with `--method second_order`.")
     return (f'<h3>{"Joint map" if m.kind == "joints" else "Workspace map"}</h3>' + table(["map", "value"], rows)
             + figs(fig, f"First-order R over the {what}.{ko} Orange dot: the highest R (labelled when it lies on the "
                         "grid's edge or beside an excluded cell, where the optimum may lie beyond; the star then "

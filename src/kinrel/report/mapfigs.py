@@ -108,7 +108,8 @@ def _legend_and_labels(ax, x, y, Z, handles, *, loc, xlabel, ylabel, three_d=Fal
 def reliability_map(x, y, R, *, mask=None, excluded=None, xlabel: str = "x (mm)", ylabel: str = "y (mm)",
                     colorbar_label: str = "reliability R", r_min: float | None = None, vmin: float | None = None,
                     vmax: float | None = None, cmap: str = "cividis", title: str | None = None,
-                    equal_aspect: bool = False, circles=(), boxes=(), ax=None) -> Figure:
+                    equal_aspect: bool = False, circles=(), boxes=(), untrusted=None, untrusted_label: str | None = None,
+                    ax=None) -> Figure:
     """R over a 2-D grid (two joints or a workspace section), the paper's Figure 17.
 
     Parameters
@@ -138,6 +139,11 @@ def reliability_map(x, y, R, *, mask=None, excluded=None, xlabel: str = "x (mm)"
         Outlines drawn over the map (e.g. the robot column), in the axes' units.
     boxes : sequence of ((x0, y0), (x1, y1), label)
         Rectangles drawn over the map (keep-out boxes cut by the plane).
+    untrusted : array_like of bool, shape (ny, nx), optional
+        Reachable cells outside the first-order operational envelope
+        (:attr:`kinrel.workspace.ReliabilityMap.envelope` False): hatched in black over R
+        (``gid="untrusted"``), legend ``untrusted_label``.
+    untrusted_label : str, optional
     ax : Axes, optional
 
     Returns
@@ -169,6 +175,16 @@ def reliability_map(x, y, R, *, mask=None, excluded=None, xlabel: str = "x (mm)"
         ax.pcolormesh(xe, ye, np.ma.array(np.ones(ex.shape), mask=~ex), cmap=ListedColormap([KEEP_OUT_COLOR]),
                       linewidth=0.0, zorder=1.5, gid="keep-out", rasterized=True)
         handles.append(Patch(facecolor=KEEP_OUT_COLOR, edgecolor="#7a1f1f", label="keep-out (excluded)"))
+    if untrusted is not None:
+        ut = np.asarray(untrusted, dtype=bool)
+        if ut.shape != np.shape(R):
+            raise KinrelError(f"untrusted: expected shape {np.shape(R)}, got {ut.shape}")
+        ut = ut & ~Z.mask
+        if ut.any():
+            ax.pcolor(xe, ye, np.ma.array(np.ones(ut.shape), mask=~ut), facecolor="none", edgecolor="black",
+                      hatch="xx", linewidth=0.0, zorder=2, gid="untrusted")
+            handles.append(Patch(facecolor="none", edgecolor="black", hatch="xx",
+                                 label=untrusted_label or "first order not trusted"))
     for cx, cy, r, lab in circles:
         ax.add_patch(Circle((cx, cy), r, facecolor="none", edgecolor="#7a1f1f", lw=1.3, ls="--", zorder=4,
                             gid="keep-out-outline"))

@@ -560,7 +560,7 @@ def run_study(
         for kind in (first, "plane" if first == "joints" else "joints"):
             report(f"reliability map ({kind})", 0.0)
             try:
-                maps.append(study_map(study, kind=kind, size=size, method="analytic", keep_out=keep))
+                maps.append(study_map(study, kind=kind, size=size, method="analytic", keep_out=keep, validity=True))
             except KinrelError as exc:
                 if kind == first:
                     raise

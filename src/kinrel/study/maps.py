@@ -61,7 +61,7 @@ def _pairs(v, where):
 
 def study_map(study, *, kind=None, reference=None, joints=None, ranges=None, size=None, origin=None, axis_u=None,
               axis_v=None, plane_range=None, wpr=None, method=None, ci_half_width=None, seed=None,
-              execution: Execution | None = None, keep_out=None) -> ReliabilityMap:
+              execution: Execution | None = None, keep_out=None, validity: bool = False) -> ReliabilityMap:
     """The map a study's ``[map]`` section describes; keyword arguments (SI) override it.
 
     Joint maps fix the other joints at the ``reference`` target (default: the first target);
@@ -90,6 +90,8 @@ def study_map(study, *, kind=None, reference=None, joints=None, ranges=None, siz
         As for :func:`kinrel.workspace.joint_map`.
     execution : Execution, optional
     keep_out : KeepOut, optional
+    validity : bool
+        Also the first-order validity layer (:attr:`ReliabilityMap.envelope`).
 
     Returns
     -------
@@ -116,6 +118,7 @@ def study_map(study, *, kind=None, reference=None, joints=None, ranges=None, siz
         execution=execution,
         metadata={"study": study.name, "source": study.source},
         keep_out=map_keep_out(study) if keep_out is None else keep_out,
+        validity=validity,
     )
     free_axis = cfg.get("free_axis", "none")
     if kind == "joints":

@@ -217,7 +217,7 @@ def evaluate_configurations(errors: ErrorModel, domain, q, *, singularities: boo
     return evaluate_checked(errors, domain, q, singularities=singularities, parts=parts)
 
 
-def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities: bool = True,
+def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities: bool = True, validity: bool = False,
                      parts: bool = True) -> dict:
     """:func:`evaluate_configurations` on configurations already checked by an entry point.
 
@@ -243,8 +243,9 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
         such part), ``limiting`` (0 position, 1 orientation), ``position_sigma`` (m, 3) and
         ``orientation_sigma`` (m, 3) per tool axis, ``position_sigma_max`` and
         ``orientation_sigma_max`` (square roots of the largest eigenvalues),
-        ``first_order_shift`` (second-order minus first-order R: the validity indicator,
-        :mod:`kinrel.reliability.analytic.secondorder`), and with
+        with ``validity`` ``first_order_shift`` (second-order minus first-order R: the
+        validity indicator, :mod:`kinrel.reliability.analytic.secondorder`; it costs several
+        times the first-order work, so it is off by default), and with
         ``singularities``: ``condition_number``, ``sigma_min``, ``elbow``, ``wrist``,
         ``shoulder`` (NaN where the robot has no closed form).
     """
@@ -270,7 +271,8 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
     out["limiting"] = np.where(rp <= ro, 0, 1).astype(np.int8)
     out["position_sigma"] = d.position_sigma
     out["orientation_sigma"] = d.orientation_sigma
-    out["first_order_shift"] = _first_order_shift(errors, domain, q, full.reliability)
+    if validity:
+        out["first_order_shift"] = _first_order_shift(errors, domain, q, full.reliability)
     out["position_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.position_cov)[..., -1], 0, None))
     out["orientation_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.orientation_cov)[..., -1], 0, None))
     if singularities:
@@ -419,7 +421,8 @@ def sampled_reliability(bc: BatchChain, keys, r_lin, r_err, *, method: str = "cv
 
 
 def cell_reliability(errors: ErrorModel, domain, q: np.ndarray, cells: np.ndarray, *, method: str,
-                     ci_half_width: float, seed_entropy: int, max_samples: int = 1 << 22) -> dict:
+                     ci_half_width: float, seed_entropy: int, max_samples: int = 1 << 22,
+                     validity: bool = False) -> dict:
     """R of checked configurations as a map cell or a path point reports it.
 
     The first-order measures of :func:`evaluate_checked`; for ``method`` ``"cv"``/``"mc"``
@@ -439,6 +442,8 @@ def cell_reliability(errors: ErrorModel, domain, q: np.ndarray, cells: np.ndarra
         Checked target half-width of the sampled methods.
     seed_entropy : int
     max_samples : int
+    validity : bool
+        Also the first-order validity layer ``first_order_shift`` (see :func:`evaluate_checked`).
 
     Returns
     -------
@@ -447,7 +452,7 @@ def cell_reliability(errors: ErrorModel, domain, q: np.ndarray, cells: np.ndarra
         ``half_width`` (the analytic error bound, or the sampled 95 % half-width) and
         ``samples`` (int64, 0 for ``analytic``).
     """
-    ev = evaluate_checked(errors, domain, q)
+    ev = evaluate_checked(errors, domain, q, validity=validity)
     ev["analytic"] = ev["reliability"].copy()
     ev["half_width"] = ev["analytic_error"].copy()
     ev["samples"] = np.zeros(q.shape[0], np.int64)

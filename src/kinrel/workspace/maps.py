@@ -382,6 +382,7 @@ class MapJob:
     free_axis: str = "none"
     angles: int = 36
     keep_out: Any = None  # kinrel.workspace.keepout.KeepOut
+    validity: bool = False  # also the first-order validity layer (first_order_shift)
 
     @property
     def shape(self):
@@ -457,7 +458,8 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
         out["excluded"] = blocked
     fl = np.full(m, np.nan)
     for k in FLOAT_FIELDS + SING_FIELDS + ("half_width", "analytic"):
-        out[k] = fl.copy()
+        if k != "first_order_shift" or job.validity:
+            out[k] = fl.copy()
     out["position_sigma"] = np.full((m, 3), np.nan)
     out["orientation_sigma"] = np.full((m, 3), np.nan)
     out["limiting"] = np.full(m, -1, np.int8)
@@ -465,7 +467,7 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
     r = np.flatnonzero(reach)
     if r.size:
         ev = cell_reliability(errors, job.domain, q[r], idx[r], method=job.method, ci_half_width=job.ci_half_width,
-                              seed_entropy=job.seed_entropy, max_samples=job.max_samples)
+                              seed_entropy=job.seed_entropy, max_samples=job.max_samples, validity=job.validity)
         for k, v in ev.items():
             out[k][r] = v
     out.pop("analytic_error", None)
@@ -488,7 +490,7 @@ def _run(job: MapJob, execution: Execution, *, spec_extra, axis_names, labels) -
     spec = {"job": "map", "kind": job.kind, "axes": [np.asarray(a).tolist() for a in job.axes], "method": job.method,
             "ci_half_width": job.ci_half_width if job.method != "analytic" else None,
             "seed_entropy": job.seed_entropy if job.method != "analytic" else None,
-            "model": fingerprint(errors, job.domain), **spec_extra}
+            "model": fingerprint(errors, job.domain), **({"validity": True} if job.validity else {}), **spec_extra}
     run = run_chunks(map_chunk, job, job.cells, spec=spec, execution=execution, label=f"{job.kind} map")
     meta = {"robot": errors.model.name, "grid": list(job.shape), "method": job.method,
             "ci_half_width": job.ci_half_width if job.method != "analytic" else None,
@@ -537,6 +539,7 @@ def joint_map(
     execution: Execution | None = None,
     metadata: Mapping | None = None,
     keep_out=None,
+    validity: bool = False,
 ) -> ReliabilityMap:
     """R over a grid of two joints, the others fixed at ``q_ref`` (paper Figure 9).
 
@@ -566,6 +569,10 @@ def joint_map(
     keep_out : KeepOut, optional
         Keep-out volumes (:mod:`kinrel.workspace.keepout`): configurations that enter one
         are unreachable and flagged in ``excluded``.
+    validity : bool
+        Also the first-order validity layer ``first_order_shift`` and with it
+        :attr:`ReliabilityMap.envelope` (the second-order R per cell: several times the
+        first-order cost, so off by default; the report turns it on).
 
     Returns
     -------
@@ -595,7 +602,7 @@ def joint_map(
     elif method == "cv":
         errors.require_gaussian("the control-variate map (use method='mc')")
     job = MapJob(PortableErrors(errors), domain, "joints", axes, method, h, _seed_for(seed, execution),
-                 q_ref=q_ref, joints=tuple(js), keep_out=keep_out)
+                 q_ref=q_ref, joints=tuple(js), keep_out=keep_out, validity=bool(validity))
     return _run(job, execution.with_chunk_size(4096 if method == "analytic" else 512), axis_names=names, labels=(),
                 spec_extra={"q_ref": q_ref.tolist(), "joints": [j + 1 for j in js], **_keep_out_spec(keep_out),
                             **dict(metadata or {})})
@@ -649,6 +656,7 @@ def plane_map(
     free_axis: Literal["none", "tool_z"] = "none",
     angles: int = 36,
     keep_out=None,
+    validity: bool = False,
 ) -> ReliabilityMap:
     """R over a workspace plane for a fixed tool orientation (paper Figure 17).
 
@@ -682,6 +690,8 @@ def plane_map(
         Keep-out volumes (:mod:`kinrel.workspace.keepout`): each cell keeps the most
         reliable branch that stays out of them (with a free axis: the chosen branch and
         angle are tested); cells without one are unreachable and flagged in ``excluded``.
+    validity : bool
+        As for :func:`joint_map`.
 
     Returns
     -------
@@ -732,7 +742,7 @@ def plane_map(
         )
     job = MapJob(PortableErrors(errors), domain, "plane", axes, method, h, _seed_for(seed, execution),
                  origin=o, plane_axes=A, rotation=Rm, free_axis="tool_z" if free else "none", angles=int(angles),
-                 keep_out=keep_out)
+                 keep_out=keep_out, validity=bool(validity))
     extra = {"free_axis": "tool_z", "angles": int(angles)} if free else {}
     return _run(job, execution.with_chunk_size(2048 if method == "analytic" else 512), axis_names=("u", "v"),
                 labels=labels,
