@@ -11,7 +11,7 @@ $(PY):
 	$(PY) -m pip install -q --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install -q -e ".[test,lint,plot,docs]"
+	$(PY) -m pip install -q -e ".[test,lint,plot,docs,fleet]"
 	touch $(STAMP)
 
 venv: $(STAMP)

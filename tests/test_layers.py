@@ -28,6 +28,7 @@ LAYERS = [
     "kinrel.lifetime",
     "kinrel.study",
     "kinrel.report",
+    "kinrel.fleet",
     "kinrel.cli",
 ]
 #: Names a layer may take from the root package itself (everything else from its home layer).

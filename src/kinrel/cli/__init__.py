@@ -32,6 +32,8 @@ _COMMANDS = (
     "calibrate",
     "report",
     "demo",
+    "fleet",
+    "serve",
 )
 
 
