@@ -1,0 +1,325 @@
+"""The fleet database: schema and migrations, transactional idempotent imports, bad input, kills.
+
+Every test runs on SQLite and on PostgreSQL (the ``db_url`` fixture): the server comes from
+``KINREL_TEST_POSTGRES_URL`` (``.ci/start-postgres.sh`` starts one on loopback). In CI a missing
+server fails the PostgreSQL tests; elsewhere they skip, saying why. Each PostgreSQL test gets a
+fresh database, dropped afterwards.
+"""
+from __future__ import annotations
+
+import datetime
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+from kinrel._core.validation import KinrelError
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+STUDY = ROOT / "examples" / "fleet" / "lrmate_cell.toml"
+PG_ENV = "KINREL_TEST_POSTGRES_URL"
+BACKENDS = ["sqlite", "postgresql"]
+
+
+def _pg_base() -> str:
+    url = os.environ.get(PG_ENV)
+    if url:
+        return url
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(f"{PG_ENV} is not set in CI: .ci/run must start PostgreSQL (.ci/start-postgres.sh) before the tests")
+    pytest.skip(f"PostgreSQL tests need a server: export {PG_ENV}=\"$(bash .ci/start-postgres.sh)\" (not in CI, so skipped)")
+
+
+def _fresh_pg() -> tuple[str, callable]:
+    from sqlalchemy import create_engine, text
+
+    from kinrel.fleet.store import database_url
+
+    base = database_url(_pg_base())
+    name = f"kinrel_t_{uuid.uuid4().hex[:12]}"
+    admin = create_engine(base, isolation_level="AUTOCOMMIT")
+    try:
+        with admin.connect() as c:
+            c.execute(text(f'CREATE DATABASE "{name}"'))  # a generated identifier, not user input
+    except Exception as exc:  # noqa: BLE001 - any failure to reach the server is reported as such
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"PostgreSQL at {base} is not usable in CI: {exc}")
+        pytest.skip(f"PostgreSQL at {base} is not usable ({type(exc).__name__}); not in CI, so skipped")
+    url = base.rsplit("/", 1)[0] + "/" + name
+
+    def drop():
+        with admin.connect() as c:
+            c.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        admin.dispose()
+
+    return url, drop
+
+
+@pytest.fixture(params=BACKENDS)
+def db_url(request, tmp_path):
+    """A URL of an empty database: an SQLite file, or a new PostgreSQL database."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'fleet.db'}"
+        return
+    url, drop = _fresh_pg()
+    try:
+        yield url
+    finally:
+        drop()
+
+
+@pytest.fixture
+def engine(db_url):
+    from kinrel.fleet.store import init_db, open_db
+
+    init_db(db_url)
+    eng = open_db(db_url)
+    yield eng
+    eng.dispose()
+
+
+def write(path: pathlib.Path, text: str) -> pathlib.Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def counts(engine) -> dict:
+    from sqlalchemy import func, select
+
+    from kinrel.fleet import schema
+
+    with engine.connect() as c:
+        return {t.name: c.execute(select(func.count()).select_from(t)).scalar_one()
+                for t in (schema.robots, schema.targets, schema.checks, schema.failures, schema.calibrations, schema.imports)}
+
+
+def add_two(engine):
+    from kinrel.fleet.store import add_robot
+
+    add_robot(engine, serial="A1", commissioned="2024-01-01", study=STUDY, cell="c1")
+    add_robot(engine, serial="B2", commissioned="2024-02-01", model="fanuc_lrmate200id7l", cell="c2")
+
+
+CHECKS = """# a comment
+serial,time,hours,trace_mm2
+A1,2024-01-08,40,0.0150
+A1,2024-01-15,80,0.0151
+B2,2024-02-08,30,0.0140
+A1,2024-01-22,120,0.0153
+"""
+
+
+# ----------------------------------------------------------------------------- schema
+def test_migrations_build_the_tables_of_schema_py(engine):
+    """Alembic's revision(s) and the SQLAlchemy tables describe the same columns and unique keys."""
+    from sqlalchemy import inspect
+
+    from kinrel.fleet import schema
+
+    insp = inspect(engine)
+    for t in schema.metadata.sorted_tables:
+        cols = {c["name"] for c in insp.get_columns(t.name)}
+        assert cols == {c.name for c in t.columns}, t.name
+        uniq = {tuple(sorted(u["column_names"])) for u in insp.get_unique_constraints(t.name)}
+        uniq |= {tuple(sorted(i["column_names"])) for i in insp.get_indexes(t.name) if i.get("unique")}
+        for c in t.constraints:
+            if c.__class__.__name__ == "UniqueConstraint":
+                assert tuple(sorted(col.name for col in c.columns)) in uniq, (t.name, c.name)
+
+
+def test_init_is_idempotent_and_open_checks_the_version(db_url, tmp_path):
+    from kinrel.fleet.schema import SCHEMA_HEAD
+    from kinrel.fleet.store import init_db, open_db, schema_revision
+
+    a = init_db(db_url)
+    assert a["revision_before"] is None and a["revision"] == SCHEMA_HEAD
+    b = init_db(db_url)
+    assert b["revision_before"] == b["revision"] == SCHEMA_HEAD
+    assert schema_revision(open_db(db_url)) == SCHEMA_HEAD
+    with pytest.raises(KinrelError, match="kinrel fleet init"):
+        open_db(str(tmp_path / "nothing.db"))
+
+
+def test_open_refuses_a_database_without_the_schema(tmp_path):
+    import sqlite3
+
+    from kinrel.fleet.store import open_db
+
+    p = tmp_path / "other.db"
+    sqlite3.connect(p).execute("CREATE TABLE x (a INTEGER)").connection.commit()
+    with pytest.raises(KinrelError, match="not a kinrel fleet database"):
+        open_db(str(p))
+
+
+def test_database_url_forms():
+    from kinrel.fleet.store import database_url
+
+    assert database_url("fleet.db") == "sqlite:///fleet.db"
+    assert database_url("postgresql://u@h/db") == "postgresql+psycopg://u@h/db"
+    assert database_url("sqlite:///x.db") == "sqlite:///x.db"
+    with pytest.raises(KinrelError, match="db:"):
+        database_url("mysql://x")
+
+
+# ----------------------------------------------------------------------------- robots
+def test_add_robot_and_duplicate_serial(engine):
+    from kinrel.fleet.store import Conflict, add_robot
+
+    r = add_robot(engine, serial="A1", commissioned="2024-01-01", study=STUDY, cell="c1")
+    assert r["model_kind"] == "study" and r["targets"] == ["compact", "medium", "extended"]
+    before = counts(engine)
+    with pytest.raises(Conflict, match="already in the fleet"):
+        add_robot(engine, serial="A1", commissioned="2024-01-01", model="fanuc_lrmate200id7l")
+    with pytest.raises(KinrelError, match="robot"):
+        add_robot(engine, serial="Z9", commissioned="2024-01-01", model="no_such_robot")
+    with pytest.raises(KinrelError, match="commissioned"):
+        add_robot(engine, serial="Z9", commissioned="yesterday", model="fanuc_lrmate200id7l")
+    assert counts(engine) == before
+
+
+# ----------------------------------------------------------------------------- imports
+def test_import_is_idempotent(engine, tmp_path):
+    from kinrel.fleet.store import import_checks
+
+    add_two(engine)
+    f = write(tmp_path / "c.csv", CHECKS)
+    a = import_checks(engine, f)
+    assert (a.added, a.skipped, a.already_imported) == (4, 0, False)
+    b = import_checks(engine, f)
+    assert b.already_imported and b.added == 0
+    # a different file repeating two rows and adding one: the repeats are skipped
+    g = write(tmp_path / "d.csv", "serial,time,hours,trace_mm2\nA1,2024-01-15,80,0.0151\nA1,2024-01-22,120,0.0153\n"
+                                  "A1,2024-01-29,160,0.0154\n")
+    c = import_checks(engine, g)
+    assert (c.added, c.skipped) == (1, 2)
+    assert counts(engine)["checks"] == 5 and counts(engine)["imports"] == 2
+
+
+def test_sigma_per_axis_is_stored_as_the_trace(engine, tmp_path):
+    from kinrel.fleet.store import import_checks, load_fleet
+
+    add_two(engine)
+    import_checks(engine, write(tmp_path / "s.csv", "time,hours,sigma_x_mm,sigma_y_mm,sigma_z_mm,ap_mm\n"
+                                                     "2024-01-08T10:00:00+02:00,40,0.05,0.06,0.07,0.3\n"), serial="A1")
+    (row,) = load_fleet(engine).robot("A1").checks
+    assert row["measure"] == pytest.approx(0.05**2 + 0.06**2 + 0.07**2, rel=1e-12)
+    assert row["measure_kind"] == "trace" and row["ap_mm"] == 0.3
+    assert row["time"] == "2024-01-08T08:00:00"  # UTC
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("A1,2024-01-29,160,abc\n", "line 7: trace_mm2: expected a number"),
+    ("A1,2024-01-29,160\n", "line 7: expected 4 fields"),
+    ("A1,29/01/2024,160,0.0154\n", "line 7: time: expected an ISO 8601"),
+    ("ZZ,2024-01-29,160,0.0154\n", "line 7: unknown robot 'ZZ'"),
+    ("A1,2024-01-29,100,0.0154\n", "line 7: robot 'A1': operating hours must increase with time"),
+    ("A1,2024-01-29,80,0.0199\n", "line 7: robot 'A1' already has a different check at 80 h"),
+    ("A1,2024-01-29,-5,0.0154\n", "line 7: hours: expected a finite number >= 0"),
+    ("A1,2024-01-29,160,0\n", "line 7: trace_mm2: expected a finite number > 0"),
+])
+def test_a_bad_row_rejects_the_whole_file(engine, tmp_path, bad, match):
+    from kinrel.fleet.store import import_checks
+
+    add_two(engine)
+    before = counts(engine)
+    with pytest.raises(KinrelError, match=match):
+        import_checks(engine, write(tmp_path / "bad.csv", CHECKS + bad))
+    assert counts(engine) == before  # nothing of the file, not even its first good rows
+
+
+def test_hours_against_stored_checks_and_mixed_measures(engine, tmp_path):
+    from kinrel.fleet.store import import_checks, post_check
+
+    add_two(engine)
+    import_checks(engine, write(tmp_path / "c.csv", CHECKS))
+    before = counts(engine)
+    with pytest.raises(KinrelError, match="must increase with time"):
+        post_check(engine, "A1", {"time": "2024-01-30", "hours": 100, "trace_mm2": 0.016})
+    with pytest.raises(KinrelError, match="mix measures"):
+        post_check(engine, "A1", {"time": "2024-02-05", "hours": 200, "rp_mm": 0.1})
+    assert counts(engine) == before
+    assert post_check(engine, "A1", {"time": "2024-02-05", "hours": 200, "trace_mm2": 0.0155})["stored"]
+    assert not post_check(engine, "A1", {"time": "2024-02-05", "hours": 200, "trace_mm2": 0.0155})["stored"]
+
+
+def test_failures_import(engine, tmp_path):
+    from kinrel.fleet.store import import_failures, load_fleet
+
+    add_two(engine)
+    f = write(tmp_path / "f.csv", "serial,date,hours,component,accuracy,type\nA1,2024-03-01,300,J2 encoder,yes,failure\n"
+                                  "A1,2024-04-01,600,,no,censored\nB2,2024-03-05,200,fan,no,failure\n")
+    r = import_failures(engine, f)
+    assert (r.added, r.rows) == (2, 2)
+    assert import_failures(engine, f).already_imported
+    a1 = load_fleet(engine).robot("A1")
+    assert [(x["hours"], x["component"], bool(x["accuracy"])) for x in a1.failures] == [(300.0, "J2 encoder", True)]
+    with pytest.raises(KinrelError, match="line 2: accuracy: expected yes/no"):
+        import_failures(engine, write(tmp_path / "g.csv", "serial,date,hours,accuracy\nA1,2024-03-01,300,maybe\n"))
+
+
+def test_calibrations(engine):
+    from kinrel.fleet.store import Conflict, add_calibration, load_fleet
+
+    add_two(engine)
+    add_calibration(engine, "A1", hours=500, date="2024-03-01", gamma=0.85)
+    with pytest.raises(Conflict):
+        add_calibration(engine, "A1", hours=500, date="2024-03-02")
+    with pytest.raises(KinrelError, match="gamma"):
+        add_calibration(engine, "A1", hours=600, date="2024-03-02", gamma=1.5)
+    with pytest.raises(KinrelError, match="unknown robot"):
+        add_calibration(engine, "nope", hours=600, date="2024-03-02")
+    assert [c["hours"] for c in load_fleet(engine).robot("A1").calibrations] == [500.0]
+
+
+# ----------------------------------------------------------------------------- kill mid-import
+_KILL_SCRIPT = """
+import sys
+from kinrel.fleet.store import open_db, import_checks
+eng = open_db(sys.argv[1])
+for f in sys.argv[2:]:
+    import_checks(eng, f)
+    print("done", f, flush=True)
+"""
+
+
+def test_sigkill_mid_import_keeps_exactly_the_committed_files(db_url, tmp_path):
+    """Import 6 files of 4000 rows in turn, SIGKILL the process while it works: every file is
+    either wholly present (with its imports row) or absent, and the database checks out."""
+    from sqlalchemy import select
+
+    from kinrel.fleet import schema
+    from kinrel.fleet.store import add_robot, init_db, integrity_check, open_db
+
+    init_db(db_url)
+    eng = open_db(db_url)
+    for i in range(6):
+        add_robot(eng, serial=f"K{i}", commissioned="2024-01-01", model="fanuc_lrmate200id7l")
+    files = []
+    for i in range(6):
+        t0 = datetime.datetime(2020, 1, 1)
+        rows = "".join(f"K{i},{(t0 + datetime.timedelta(hours=h)).isoformat()},{h},0.015\n" for h in range(4000))
+        files.append(str(write(tmp_path / f"k{i}.csv", "serial,time,hours,trace_mm2\n" + rows)))
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    proc = subprocess.Popen([sys.executable, "-c", _KILL_SCRIPT, db_url, *files], stdout=subprocess.PIPE, text=True, env=env)
+    first = proc.stdout.readline()  # the first file committed
+    assert first.startswith("done"), first
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    done = [first.split()[1]] + [ln.split()[1] for ln in proc.stdout.read().splitlines() if ln.startswith("done")]
+    assert integrity_check(eng) == "ok"
+    with eng.connect() as c:
+        imported = {r.filename: r.rows for r in c.execute(select(schema.imports.c.filename, schema.imports.c.rows))}
+        per_robot = dict(c.execute(select(schema.robots.c.serial, schema.robots.c.id)).all())
+        n = {s: c.execute(select(schema.checks.c.id).where(schema.checks.c.robot_id == rid)).all() for s, rid in per_robot.items()}
+    assert set(done) <= set(imported) and len(imported) <= len(done) + 1  # the one in flight may have committed unseen
+    for i, f in enumerate(files):
+        assert len(n[f"K{i}"]) == (4000 if f in imported else 0), f
+        if f in imported:
+            assert imported[f] == 4000
+    eng.dispose()
