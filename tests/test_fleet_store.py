@@ -177,6 +177,8 @@ def test_add_robot_and_duplicate_serial(engine):
         add_robot(engine, serial="A1", commissioned="2024-01-01", model="fanuc_lrmate200id7l")
     with pytest.raises(KinrelError, match="robot"):
         add_robot(engine, serial="Z9", commissioned="2024-01-01", model="no_such_robot")
+    with pytest.raises(KinrelError, match="without '/'"):
+        add_robot(engine, serial="A/1", commissioned="2024-01-01", model="fanuc_lrmate200id7l")
     with pytest.raises(KinrelError, match="commissioned"):
         add_robot(engine, serial="Z9", commissioned="yesterday", model="fanuc_lrmate200id7l")
     assert counts(engine) == before

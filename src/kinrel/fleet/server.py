@@ -19,6 +19,12 @@ import hmac
 import json
 from typing import Any
 
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import HTMLResponse, JSONResponse, Response
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException
+
 from kinrel._core.jsonio import dumps
 from kinrel._core.validation import KinrelError
 from kinrel.fleet.compute import fleet_status, robot_forecast
@@ -95,12 +101,6 @@ def create_app(db: str, *, token: str | None = None, max_body: int = 65536, grow
     -------
     fastapi.FastAPI
     """
-    from fastapi import FastAPI, Request
-    from fastapi.exceptions import RequestValidationError
-    from fastapi.responses import HTMLResponse, JSONResponse, Response
-    from starlette.concurrency import run_in_threadpool
-    from starlette.exceptions import HTTPException
-
     if token is not None and (not isinstance(token, str) or len(token) < 8):
         raise KinrelError("token: expected at least 8 characters (or none for a read-only server)")
     engine = open_db(db)

@@ -358,8 +358,8 @@ def add_robot(engine, *, serial: str, commissioned, model: str | None = None, st
     from sqlalchemy import insert, select
 
     serial = _text(serial, "serial", limit=120)
-    if not serial:
-        raise KinrelError("serial: expected a serial number, got an empty string")
+    if not serial or "/" in serial or not serial.isprintable():
+        raise KinrelError(f"serial: expected a printable serial number without '/', got {serial!r}")
     when = parse_time(commissioned, "commissioned")[:10]
     cell = _text(cell, "cell", limit=200)
     text = path = None
