@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 import pytest
-from test_fleet_store import STUDY, db_url, write  # noqa: F401  (db_url: the both-backends fixture)
 
 from kinrel._core.validation import KinrelError
 from kinrel.lifetime import CovarianceDegradation, first_crossing, simulate_accuracy_checks, weibull_phi
+from test_fleet_store import STUDY, db_url, write  # noqa: F401  (db_url: the both-backends fixture)
 
 
 def _checks_csv(path, hours, values, serial=None, t0="2023-01-02"):
@@ -89,8 +89,8 @@ def test_status_agrees_with_kinrel_forecast_on_one_robots_checks(tmp_path, capsy
 def test_after_a_calibration_the_fit_restarts_and_matches_the_reset_model(tmp_path):
     """Noise-free checks of Σq(t) with a 'total' reset (γ = 0.85) at 3000 h: the fleet's epoch model
     is CovarianceDegradation with that calibration, and its crossing the same."""
-    from kinrel.fleet.compute import fleet_status
     from kinrel.fleet.compute import _setup as setup_of
+    from kinrel.fleet.compute import fleet_status
     from kinrel.study.forecast import target_reliability
 
     k, eta, beta, y0, c, gamma = 1.18, 9200.0, 0.9, 0.015, 3000.0, 0.85

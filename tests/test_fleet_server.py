@@ -20,11 +20,11 @@ import threading
 import time
 from urllib.parse import quote
 
+import httpx
 import numpy as np
 import pytest
-from test_fleet_store import ROOT, STUDY, counts, db_url  # noqa: F401  (db_url: the both-backends fixture)
 
-httpx = pytest.importorskip("httpx", reason="httpx is in the fleet extra: pip install -e '.[fleet]'")
+from test_fleet_store import ROOT, STUDY, counts, db_url  # noqa: F401  (db_url: the both-backends fixture)
 
 TOKEN = "s3cret-token-for-tests"
 CHROMIUM = "/usr/bin/chromium"

@@ -32,6 +32,7 @@ from sqlalchemy import (
     Column,
     Float,
     ForeignKey,
+    Index,
     Integer,
     MetaData,
     String,
@@ -95,6 +96,7 @@ checks = Table(
     Column("ap_mm", Float, nullable=True),
     Column("import_id", Integer, ForeignKey("imports.id"), nullable=True),
     UniqueConstraint("robot_id", "hours", name="uq_checks_robot_hours"),
+    Index("ix_checks_robot_time", "robot_id", "time"),
 )
 
 failures = Table(

@@ -36,12 +36,28 @@ __all__ = ["create_app"]
 _CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
 
 
-class _BodyLimit:
-    """ASGI middleware: refuse request bodies over ``limit`` bytes (413, JSON), before the app reads them."""
+_HEADERS = [(b"content-security-policy", _CSP.encode()), (b"x-content-type-options", b"nosniff"),
+            (b"referrer-policy", b"no-referrer")]
+
+
+class _Guard:
+    """ASGI middleware: security headers on every response; request bodies over ``limit`` bytes
+    refused (413, JSON) before the app reads them."""
 
     def __init__(self, app, limit: int):
         self.app = app
         self.limit = int(limit)
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def send_with_headers(msg):
+            if msg["type"] == "http.response.start":
+                msg = {**msg, "headers": list(msg.get("headers") or []) + _HEADERS}
+            await send(msg)
+
+        return await self._limited(scope, receive, send_with_headers)
 
     async def _reject(self, send, status=413, message=None):
         body = json.dumps({"error": message or f"request body too large: at most {self.limit} bytes"}).encode()
@@ -49,8 +65,8 @@ class _BodyLimit:
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
         await send({"type": "http.response.body", "body": body})
 
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http" or scope["method"] in ("GET", "HEAD", "OPTIONS"):
+    async def _limited(self, scope, receive, send):
+        if scope["method"] in ("GET", "HEAD", "OPTIONS"):
             return await self.app(scope, receive, send)
         length = dict(scope.get("headers") or []).get(b"content-length")
         if length is not None:
@@ -105,7 +121,7 @@ def create_app(db: str, *, token: str | None = None, max_body: int = 65536, grow
         raise KinrelError("token: expected at least 8 characters (or none for a read-only server)")
     engine = open_db(db)
     app = FastAPI(title=title, docs_url=None, redoc_url=None, openapi_url=None)
-    app.add_middleware(_BodyLimit, limit=max_body)
+    app.add_middleware(_Guard, limit=max_body)
     app.state.engine = engine
 
     def jresp(obj: Any, status: int = 200) -> Response:
@@ -134,14 +150,6 @@ def create_app(db: str, *, token: str | None = None, max_body: int = 65536, grow
     @app.exception_handler(KinrelError)
     async def _bad(request, exc):
         return err(400, str(exc))
-
-    @app.middleware("http")
-    async def _headers(request: Request, call_next):
-        resp = await call_next(request)
-        resp.headers["Content-Security-Policy"] = _CSP
-        resp.headers["X-Content-Type-Options"] = "nosniff"
-        resp.headers["Referrer-Policy"] = "no-referrer"
-        return resp
 
     def authorised(request: Request) -> None:
         if token is None:

@@ -479,7 +479,7 @@ def _check_monotonic(existing: list[tuple[str, float, int | None]], where: str, 
 
 
 def _insert_checks(conn, per_robot: Mapping[int, list[tuple[int | None, dict]]], serial_of: Mapping[int, str],
-                   where: str, import_id_fn=None) -> tuple[int, int, list[dict]]:
+                   where: str) -> tuple[int, int, list[dict]]:
     """Validate new checks against the stored ones (duplicates, conflicts, hours vs time); rows to insert."""
     from sqlalchemy import select
 
@@ -512,7 +512,7 @@ def _insert_checks(conn, per_robot: Mapping[int, list[tuple[int | None, dict]]],
     return len(new_rows), skipped, new_rows
 
 
-def _start_import(conn, kind, digest, name):
+def _start_import(conn, kind, digest):
     from sqlalchemy import select
 
     return conn.execute(select(imports.c.id).where(imports.c.kind == kind, imports.c.sha256 == digest)).first()
@@ -533,7 +533,7 @@ def import_checks(engine, path, *, serial: str | None = None) -> ImportResult:
     for ln, s, _ in parsed:
         first_line.setdefault(s, ln)
     with _writer(engine) as conn, conn.begin():
-        if _start_import(conn, "checks", digest, where) is not None:
+        if _start_import(conn, "checks", digest) is not None:
             return ImportResult("checks", os.fspath(path), digest, len(parsed), 0, 0, True)
         ids = _robot_ids(conn, first_line, where, first_line, lock=True)
         per: dict[int, list] = {}
@@ -591,7 +591,7 @@ def import_failures(engine, path, *, serial: str | None = None) -> ImportResult:
     for ln, s, _ in parsed:
         first_line.setdefault(s, ln)
     with _writer(engine) as conn, conn.begin():
-        if _start_import(conn, "failures", digest, where) is not None:
+        if _start_import(conn, "failures", digest) is not None:
             return ImportResult("failures", os.fspath(path), digest, len(parsed), 0, 0, True)
         ids = _robot_ids(conn, first_line, where, first_line, lock=True)
         per: dict[int, list] = {}
@@ -607,6 +607,30 @@ def import_failures(engine, path, *, serial: str | None = None) -> ImportResult:
     return ImportResult("failures", os.fspath(path), digest, len(parsed), added, skipped, False)
 
 
+def _one_check(conn, rid: int, serial: str, row: dict) -> bool:
+    """Validate one new check with three indexed queries (the API's path); False: already stored."""
+    from sqlalchemy import and_, or_, select
+
+    c = checks.c
+    prev = conn.execute(select(*[c[k] for k in _CHECK_COLS]).where(c.robot_id == rid, c.hours == row["hours"])).first()
+    if prev is not None:
+        if _same_check(dict(prev._mapping), row):
+            return False
+        raise Conflict(f"check: robot {serial!r} already has a different check at {row['hours']:g} h (time {prev.time}); "
+                       "one check per robot and operating hour")
+    kind = conn.execute(select(c.measure_kind).where(c.robot_id == rid).limit(1)).scalar()
+    if kind is not None and kind != row["measure_kind"]:
+        raise KinrelError(f"check: robot {serial!r}: checks mix measures {sorted({kind, row['measure_kind']})}; "
+                          "give one kind per robot (trace_mm2 or sigma_*_mm, or rp_mm)")
+    bad = conn.execute(select(c.time, c.hours).where(c.robot_id == rid, or_(
+        and_(c.time < row["time"], c.hours >= row["hours"]), and_(c.time > row["time"], c.hours <= row["hours"]))).limit(1)).first()
+    if bad is not None:
+        a, b = sorted([(bad.time, bad.hours), (row["time"], row["hours"])])
+        raise KinrelError(f"check: robot {serial!r}: operating hours must increase with time; {b[1]:g} h at {b[0]} "
+                          f"follows {a[1]:g} h at {a[0]}")
+    return True
+
+
 def post_check(engine, serial: str, record: Mapping) -> dict:
     """Store one check (the API's POST): ``{"stored": True}``, or ``{"stored": False}`` when an
     identical check is already there; a contradicting one raises."""
@@ -614,11 +638,11 @@ def post_check(engine, serial: str, record: Mapping) -> dict:
 
     row = check_record(record, "check")
     with _writer(engine) as conn, conn.begin():
-        ids = _robot_ids(conn, [serial], "check", lock=True)
-        added, _, rows = _insert_checks(conn, {ids[serial]: [(None, row)]}, {ids[serial]: serial}, "check")
-        if rows:
-            conn.execute(insert(checks), rows)
-    return {"serial": serial, "stored": bool(added), "hours": row["hours"]}
+        rid = _robot_ids(conn, [serial], "check", lock=True)[serial]
+        added = _one_check(conn, rid, serial, row)
+        if added:
+            conn.execute(insert(checks).values(robot_id=rid, **row))
+    return {"serial": serial, "stored": added, "hours": row["hours"]}
 
 
 def post_failure(engine, serial: str, record: Mapping) -> dict:

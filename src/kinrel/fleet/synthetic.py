@@ -76,7 +76,8 @@ def synthetic_fleet(n_robots: int = 1000, *, years: float = 5.0, seed: int = 0, 
                 # calibrate just before this check; the check sees the reset state
                 c = round(h - 0.05, 2)
                 m_c = gamma * m
-                my_cals.append({"serial": serial, "hours": c, "date": (com + _dt.timedelta(weeks=w, hours=-1)).strftime("%Y-%m-%dT%H:%M:%S")})
+                when = com + _dt.timedelta(weeks=w, hours=-1)
+                my_cals.append({"serial": serial, "hours": c, "date": when.strftime("%Y-%m-%dT%H:%M:%S")})
                 m = m_c
             val = y0 * m * (1 + noise * float(rng.standard_normal()))
             checks.append({"serial": serial, "time": (com + _dt.timedelta(weeks=w)).strftime("%Y-%m-%dT%H:%M:%S"),

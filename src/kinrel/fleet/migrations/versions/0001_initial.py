@@ -59,6 +59,7 @@ def upgrade() -> None:
         sa.Column("import_id", sa.Integer, sa.ForeignKey("imports.id"), nullable=True),
         sa.UniqueConstraint("robot_id", "hours", name="uq_checks_robot_hours"),
     )
+    op.create_index("ix_checks_robot_time", "checks", ["robot_id", "time"])
     op.create_table(
         "failures",
         sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
