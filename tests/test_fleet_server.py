@@ -25,9 +25,10 @@ import numpy as np
 import pytest
 
 from test_fleet_store import ROOT, STUDY, counts, db_url  # noqa: F401  (db_url: the both-backends fixture)
+from test_report import CHROMIUM, _chromium_or_skip
+from test_report import _chromium as chromium_run
 
 TOKEN = "s3cret-token-for-tests"
-CHROMIUM = "/usr/bin/chromium"
 
 
 def _free_port() -> int:
@@ -236,18 +237,8 @@ def test_sigkill_of_the_server_mid_write_keeps_the_acknowledged_writes(db_url, t
 
 
 # ----------------------------------------------------------------------------- Chromium
-def _chromium_or_skip():
-    if os.path.exists(CHROMIUM):
-        return CHROMIUM
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"{CHROMIUM} is missing in CI: run .ci/install-chromium.sh before the tests")
-    pytest.skip(f"{CHROMIUM} is not installed (install it with .ci/install-chromium.sh); not in CI")
-
-
 def _chromium(*args, timeout=120):
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-extensions", "--no-first-run", "--hide-scrollbars", "--enable-logging=stderr", "--v=0", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    return chromium_run(CHROMIUM, *args, timeout=timeout)
 
 
 _PROBE = ("<script>window.addEventListener('load',function(){var o=[];document.querySelectorAll('img').forEach("

@@ -325,3 +325,27 @@ def test_sigkill_mid_import_keeps_exactly_the_committed_files(db_url, tmp_path):
         if f in imported:
             assert imported[f] == 4000
     eng.dispose()
+
+
+def test_iso9283_file_becomes_one_check(engine, tmp_path):
+    """Cycles x = 101, 99, 100, 100 / y = 200, 200, 202, 198 / z = 300, 300, 300.5, 299.5 mm: by hand
+    σ_x = sqrt(2/3), σ_y = sqrt(8/3), σ_z = sqrt(1/6) (n - 1), and RP_l below."""
+    import math
+
+    from kinrel.fleet.store import import_iso9283, load_fleet
+
+    add_two(engine)
+    f = write(tmp_path / "m.csv", "pose_id,x,y,z\nP1,101,200,300\nP1,99,200,300\nP1,100,202,300.5\nP1,100,198,299.5\n")
+    r = import_iso9283(engine, f, serial="A1", time="2024-02-01", hours=400)
+    assert r.added == 1
+    assert import_iso9283(engine, f, serial="A1", time="2024-02-01", hours=400).already_imported
+    (row,) = load_fleet(engine).robot("A1").checks
+    assert row["sigma_x_mm"] == pytest.approx(math.sqrt(2 / 3), rel=1e-9)
+    assert row["sigma_y_mm"] == pytest.approx(math.sqrt(8 / 3), rel=1e-9)
+    assert row["sigma_z_mm"] == pytest.approx(math.sqrt(1 / 6), rel=1e-9)
+    assert row["measure"] == pytest.approx(2 / 3 + 8 / 3 + 1 / 6, rel=1e-9)
+    # RP_l = mean(l) + 3 s(l), l_j = |P_j - P̄|, P̄ = (100, 200, 300)
+    l = [1.0, 1.0, math.hypot(2, 0.5), math.hypot(2, 0.5)]
+    mean = sum(l) / 4
+    s = math.sqrt(sum((x - mean) ** 2 for x in l) / 3)
+    assert row["rp_mm"] == pytest.approx(mean + 3 * s, rel=1e-9)

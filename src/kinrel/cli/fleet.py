@@ -35,6 +35,13 @@ def register(sub) -> None:
                    _import_checks if name == "import-checks" else _import_failures)
         a.add_argument("file", metavar="FILE.csv")
         a.add_argument("--serial", help="the robot, when the file has no serial column")
+        if name == "import-checks":
+            a.add_argument("--iso9283", action="store_true",
+                           help="FILE is an ISO 9283 measurement file (cycles of a pose): one check with its sigma per "
+                           "axis and RP; needs --serial, --time, --hours")
+            a.add_argument("--time", help="with --iso9283: the check's date-time (ISO 8601)")
+            a.add_argument("--hours", type=float, help="with --iso9283: operating hours at the check")
+            a.add_argument("--pose", help="with --iso9283: the pose id (default the file's first)")
     a = action("calibrated", "record a calibration (the degradation fit restarts after it)", _calibrated)
     a.add_argument("--serial", required=True)
     a.add_argument("--hours", type=float, required=True, help="operating hours at the calibration")
@@ -101,10 +108,17 @@ def _add_robot(args) -> int:
 
 
 def _import(args, kind) -> int:
-    from kinrel.fleet.store import import_checks, import_failures, open_db
+    from kinrel._core.validation import KinrelError
+    from kinrel.fleet.store import import_checks, import_failures, import_iso9283, open_db
 
-    fn = import_checks if kind == "checks" else import_failures
-    r = fn(open_db(args.db), args.file, serial=args.serial)
+    if kind == "checks" and args.iso9283:
+        if args.serial is None or args.time is None or args.hours is None:
+            raise KinrelError("--iso9283: give the check's --serial, --time and --hours")
+        r = import_iso9283(open_db(args.db), args.file, serial=args.serial, time=args.time, hours=args.hours,
+                           pose=args.pose)
+    else:
+        fn = import_checks if kind == "checks" else import_failures
+        r = fn(open_db(args.db), args.file, serial=args.serial)
     if r.already_imported:
         text = f"{args.file}: already imported (same SHA-256); nothing added"
     else:

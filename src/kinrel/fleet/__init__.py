@@ -14,7 +14,7 @@ from kinrel._core.lazy import attach
 __getattr__, __dir__, __all__ = attach(__name__, {
     "kinrel.fleet.store": [
         "database_url", "open_db", "init_db", "schema_revision", "add_robot", "import_checks", "import_failures",
-        "add_calibration", "post_check", "post_failure", "ImportResult", "FleetData", "RobotData", "load_fleet",
+        "import_iso9283", "add_calibration", "post_check", "post_failure", "ImportResult", "FleetData", "RobotData", "load_fleet",
         "integrity_check",
     ],
     "kinrel.fleet.intensity": ["MeanCumulativeFunction", "mean_cumulative_function", "SharedIntensityTest",

@@ -43,7 +43,7 @@ from kinrel.lifetime.logs import read_csv_rows
 
 __all__ = [
     "database_url", "open_db", "init_db", "schema_revision", "add_robot", "import_checks", "import_failures",
-    "add_calibration", "post_check", "post_failure", "ImportResult", "FleetData", "RobotData", "load_fleet",
+    "add_calibration", "import_iso9283", "post_check", "post_failure", "ImportResult", "FleetData", "RobotData", "load_fleet",
     "integrity_check", "robot_serials", "UnknownRobot", "Conflict",
 ]
 
@@ -512,10 +512,28 @@ def _insert_checks(conn, per_robot: Mapping[int, list[tuple[int | None, dict]]],
     return len(new_rows), skipped, new_rows
 
 
-def _start_import(conn, kind, digest):
-    from sqlalchemy import select
+def _import(engine, path, kind: str, parsed: list, where: str, digest: str, validate, table) -> ImportResult:
+    """One file's rows ``(line, serial, row)`` in one transaction: nothing if its SHA-256 is known."""
+    from sqlalchemy import insert, select
 
-    return conn.execute(select(imports.c.id).where(imports.c.kind == kind, imports.c.sha256 == digest)).first()
+    first_line: dict[str, int] = {}
+    for ln, s, _ in parsed:
+        first_line.setdefault(s, ln)
+    with _writer(engine) as conn, conn.begin():
+        if conn.execute(select(imports.c.id).where(imports.c.kind == kind, imports.c.sha256 == digest)).first() is not None:
+            return ImportResult(kind, os.fspath(path), digest, len(parsed), 0, 0, True)
+        ids = _robot_ids(conn, first_line, where, first_line, lock=True)
+        per: dict[int, list] = {}
+        for ln, s, row in parsed:
+            per.setdefault(ids[s], []).append((ln, row))
+        added, skipped, rows = validate(conn, per, {v: k for k, v in ids.items()}, where)
+        iid = conn.execute(insert(imports).values(kind=kind, sha256=digest, filename=os.fspath(path)[-1000:],
+                                                  rows=added, imported=_now())).inserted_primary_key[0]
+        for r in rows:
+            r["import_id"] = iid
+        if rows:
+            conn.execute(insert(table), rows)
+    return ImportResult(kind, os.fspath(path), digest, len(parsed), added, skipped, False)
 
 
 def import_checks(engine, path, *, serial: str | None = None) -> ImportResult:
@@ -525,28 +543,40 @@ def import_checks(engine, path, *, serial: str | None = None) -> ImportResult:
     (ISO 8601), ``hours``, and ``trace_mm2``, or ``sigma_x_mm, sigma_y_mm, sigma_z_mm``, or
     ``rp_mm``; ``ap_mm`` optional.
     """
-    from sqlalchemy import insert
-
     where, digest, recs = _read_rows(path, "checks", serial)
     parsed = [(ln, r["serial"], check_record(r, f"{where}: line {ln}")) for ln, r in recs]
-    first_line = {}
-    for ln, s, _ in parsed:
-        first_line.setdefault(s, ln)
-    with _writer(engine) as conn, conn.begin():
-        if _start_import(conn, "checks", digest) is not None:
-            return ImportResult("checks", os.fspath(path), digest, len(parsed), 0, 0, True)
-        ids = _robot_ids(conn, first_line, where, first_line, lock=True)
-        per: dict[int, list] = {}
-        for ln, s, row in parsed:
-            per.setdefault(ids[s], []).append((ln, row))
-        added, skipped, rows = _insert_checks(conn, per, {v: k for k, v in ids.items()}, where)
-        iid = conn.execute(insert(imports).values(kind="checks", sha256=digest, filename=os.fspath(path)[-1000:],
-                                                  rows=added, imported=_now())).inserted_primary_key[0]
-        for r in rows:
-            r["import_id"] = iid
-        if rows:
-            conn.execute(insert(checks), rows)
-    return ImportResult("checks", os.fspath(path), digest, len(parsed), added, skipped, False)
+    return _import(engine, path, "checks", parsed, where, digest, _insert_checks, checks)
+
+
+def import_iso9283(engine, path, *, serial: str, time, hours: float, pose: str | None = None) -> ImportResult:
+    """One accuracy check from an ISO 9283 measurement file (repeated cycles of a pose).
+
+    The check stores the pose's σ per axis (sample standard deviation of the attained
+    positions over the cycles, mm; the measure is their squares' sum) and RP
+    (:func:`kinrel.measurement.iso9283`). ``pose``: the pose id (default the file's first).
+    The file is read by :func:`kinrel.measurement.read_measurements` (see docs/measurement.md).
+    """
+    import numpy as np
+
+    from kinrel.measurement import iso9283, read_measurements
+
+    name = os.fspath(path)
+    where = f"iso9283 file {name}"
+    try:
+        digest = hashlib.sha256(Path(name).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise KinrelError(f"{where}: cannot read ({exc.strerror})") from None
+    ms = read_measurements(name)
+    pid = ms.pose_ids[0] if pose is None else str(pose)
+    pm = ms.pose(pid)
+    if pm.positions.shape[0] < 2:
+        raise KinrelError(f"{where}: pose {pid!r}: expected at least 2 cycles for a standard deviation, got {pm.positions.shape[0]}")
+    rep = next(p for p in iso9283(ms).poses if p.pose_id == pid).repeatability
+    sig = np.std(pm.positions, axis=0, ddof=1) * 1e3
+    rec = {"time": time, "hours": hours, "sigma_x_mm": sig[0], "sigma_y_mm": sig[1], "sigma_z_mm": sig[2],
+           "rp_mm": rep.rp * 1e3}
+    row = check_record(rec, where)
+    return _import(engine, path, "iso9283", [(None, serial, row)], where, digest, _insert_checks, checks)
 
 
 def _insert_failures(conn, per_robot, serial_of, where) -> tuple[int, int, list[dict]]:
@@ -579,32 +609,10 @@ def import_failures(engine, path, *, serial: str | None = None) -> ImportResult:
     ``accuracy`` (yes/no, optional), ``type`` (optional; only ``failure`` rows are events,
     other types such as ``censored`` are ignored).
     """
-    from sqlalchemy import insert
-
     where, digest, recs = _read_rows(path, "failures", serial)
-    parsed = []
-    for ln, r in recs:
-        if r.get("type", "failure").lower() not in ("failure", ""):
-            continue
-        parsed.append((ln, r["serial"], failure_record(r, f"{where}: line {ln}")))
-    first_line: dict[str, int] = {}
-    for ln, s, _ in parsed:
-        first_line.setdefault(s, ln)
-    with _writer(engine) as conn, conn.begin():
-        if _start_import(conn, "failures", digest) is not None:
-            return ImportResult("failures", os.fspath(path), digest, len(parsed), 0, 0, True)
-        ids = _robot_ids(conn, first_line, where, first_line, lock=True)
-        per: dict[int, list] = {}
-        for ln, s, row in parsed:
-            per.setdefault(ids[s], []).append((ln, row))
-        added, skipped, rows = _insert_failures(conn, per, {v: k for k, v in ids.items()}, where)
-        iid = conn.execute(insert(imports).values(kind="failures", sha256=digest, filename=os.fspath(path)[-1000:],
-                                                  rows=added, imported=_now())).inserted_primary_key[0]
-        for r in rows:
-            r["import_id"] = iid
-        if rows:
-            conn.execute(insert(failures), rows)
-    return ImportResult("failures", os.fspath(path), digest, len(parsed), added, skipped, False)
+    parsed = [(ln, r["serial"], failure_record(r, f"{where}: line {ln}")) for ln, r in recs
+              if r.get("type", "failure").lower() in ("failure", "")]
+    return _import(engine, path, "failures", parsed, where, digest, _insert_failures, failures)
 
 
 def _one_check(conn, rid: int, serial: str, row: dict) -> bool:
