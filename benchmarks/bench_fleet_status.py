@@ -33,6 +33,7 @@ def main() -> int:
     ap.add_argument("--years", type=float, default=5.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--keep", default=None, help="folder to keep the database and CSV files in")
+    ap.add_argument("--reuse", action="store_true", help="with --keep: time the database already there (same options)")
     a = ap.parse_args()
     from kinrel.fleet import fleet_status, init_db, load_fleet, open_db
     from kinrel.fleet.synthetic import load_synthetic_fleet, synthetic_fleet
@@ -40,18 +41,23 @@ def main() -> int:
     folder = a.keep or tempfile.mkdtemp(prefix="kinrel-fleet-")
     os.makedirs(folder, exist_ok=True)
     db = os.path.join(folder, "fleet.db")
-    if os.path.exists(db):
-        os.remove(db)
-    t = time.perf_counter()
-    fl = synthetic_fleet(a.robots, years=a.years, seed=a.seed)
-    t_gen = time.perf_counter() - t
-    init_db(db)
-    eng = open_db(db)
-    t = time.perf_counter()
-    n = load_synthetic_fleet(eng, fl, study=STUDY, folder=folder)
-    t_load = time.perf_counter() - t
-    print(f"synthetic fleet (seed {a.seed}): {n['robots']} robots, {n['checks']} checks, {n['calibrations']} calibrations, "
-          f"{n['failures']} failures; generated in {t_gen:.1f} s, stored in {t_load:.1f} s ({folder})", flush=True)
+    if a.reuse and os.path.exists(db):
+        eng = open_db(db)
+        print(f"reusing {db}", flush=True)
+    else:
+        if os.path.exists(db):
+            os.remove(db)
+        t = time.perf_counter()
+        fl = synthetic_fleet(a.robots, years=a.years, seed=a.seed)
+        t_gen = time.perf_counter() - t
+        init_db(db)
+        eng = open_db(db)
+        t = time.perf_counter()
+        n = load_synthetic_fleet(eng, fl, study=STUDY, folder=folder)
+        t_load = time.perf_counter() - t
+        print(f"synthetic fleet (seed {a.seed}): {n['robots']} robots, {n['checks']} checks, {n['calibrations']} "
+              f"calibrations, {n['failures']} failures; generated in {t_gen:.1f} s, stored in {t_load:.1f} s ({folder})",
+              flush=True)
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     cmd = [sys.executable, "-m", "kinrel.cli", "fleet", "status", db, "--json"]
     subprocess.run(cmd, env=env, capture_output=True, check=True)  # warm-up: Numba cache, OS file cache

@@ -105,20 +105,39 @@ def mean_cumulative_function(failure_times: Sequence, end_times, *, confidence: 
     confidence = check_probability(confidence, "confidence")
     systems, ends = _systems(failure_times, end_times)
     k = ends.size
-    allt = np.concatenate([s for s in systems] + [np.empty(0)])
-    u = np.unique(allt)
+    owner = np.concatenate([np.full(t.size, i) for i, t in enumerate(systems)] + [np.empty(0, int)]).astype(int)
+    allt = np.concatenate(systems + [np.empty(0)])
+    u, inv = np.unique(allt, return_inverse=True)
     m = u.size
-    d_i = np.zeros((k, m))
-    for i, s in enumerate(systems):
-        if s.size:
-            idx, cnt = np.unique(np.searchsorted(u, s), return_counts=True)
-            d_i[i, idx] = cnt
-    at = (ends[:, None] >= u[None, :]).astype(float)  # delta_i(u)
-    r = at.sum(axis=0)
-    d = d_i.sum(axis=0)
+    d = np.bincount(inv, minlength=m).astype(float)
+    r = k - np.searchsorted(np.sort(ends), u, side="left")  # systems with T_i >= u
     mcf = np.cumsum(d / r)
-    contrib = at / r * (d_i - d / r)  # (k, m)
-    var = (np.cumsum(contrib, axis=1) ** 2).sum(axis=0)
+    # Var M(u_j) = sum_i S_i^2, S_i = own_i - A(min(u_j, T_i)), own_i = sum of d_i(u)/r(u) over i's events,
+    # A(t) = sum_{u <= t} d(u)/r(u)^2. Kept as sums over the systems still observed (P1 = sum own_i,
+    # P2 = sum own_i^2) plus the frozen squares F of those that left: one pass, O(events + systems).
+    order = np.lexsort((owner, inv))
+    by_end = np.argsort(ends, kind="stable")
+    own = np.zeros(k)
+    var = np.empty(m)
+    p1 = p2 = frozen = a_cum = 0.0
+    nxt = 0  # next system (by end time) to leave
+    e = 0  # position in the events sorted by time
+    for j in range(m):
+        while nxt < k and ends[by_end[nxt]] < u[j]:
+            i = by_end[nxt]
+            frozen += (own[i] - a_cum) ** 2
+            p1 -= own[i]
+            p2 -= own[i] ** 2
+            nxt += 1
+        a_cum += d[j] / r[j] ** 2
+        while e < order.size and inv[order[e]] == j:
+            i = owner[order[e]]
+            new = own[i] + 1.0 / r[j]
+            p1 += new - own[i]
+            p2 += new * new - own[i] * own[i]
+            own[i] = new
+            e += 1
+        var[j] = max(frozen + p2 - 2 * a_cum * p1 + r[j] * a_cum**2, 0.0)
     z = float(ndtri(0.5 + confidence / 2))
     half = z * np.sqrt(var)
     return MeanCumulativeFunction(u, mcf, var, np.maximum(mcf - half, 0.0), mcf + half, r.astype(int), d.astype(int),
