@@ -246,6 +246,7 @@ _PROBE = ("<script>window.addEventListener('load',function(){var o=[];document.q
           "p.textContent='PRO'+'BE'+JSON.stringify(o)+'END'+'PROBE';document.body.appendChild(p)});</script>")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("db_url", ["sqlite"], indirect=True)
 def test_dashboard_renders_in_headless_chromium(served, tmp_path):
     import matplotlib.image
