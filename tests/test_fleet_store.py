@@ -203,7 +203,8 @@ def test_import_is_idempotent(engine, tmp_path):
 
 
 def test_sigma_per_axis_is_stored_as_the_trace(engine, tmp_path):
-    from kinrel.fleet.store import import_checks, load_fleet
+    from kinrel.fleet.records import load_fleet
+    from kinrel.fleet.store import import_checks
 
     add_two(engine)
     import_checks(engine, write(tmp_path / "s.csv", "time,hours,sigma_x_mm,sigma_y_mm,sigma_z_mm,ap_mm\n"
@@ -250,7 +251,8 @@ def test_hours_against_stored_checks_and_mixed_measures(engine, tmp_path):
 
 
 def test_failures_import(engine, tmp_path):
-    from kinrel.fleet.store import import_failures, load_fleet
+    from kinrel.fleet.records import load_fleet
+    from kinrel.fleet.store import import_failures
 
     add_two(engine)
     f = write(tmp_path / "f.csv", "serial,date,hours,component,accuracy,type\nA1,2024-03-01,300,J2 encoder,yes,failure\n"
@@ -265,7 +267,8 @@ def test_failures_import(engine, tmp_path):
 
 
 def test_calibrations(engine):
-    from kinrel.fleet.store import Conflict, add_calibration, load_fleet
+    from kinrel.fleet.records import load_fleet
+    from kinrel.fleet.store import Conflict, add_calibration
 
     add_two(engine)
     add_calibration(engine, "A1", hours=500, date="2024-03-01", gamma=0.85)
@@ -332,7 +335,8 @@ def test_iso9283_file_becomes_one_check(engine, tmp_path):
     σ_x = sqrt(2/3), σ_y = sqrt(8/3), σ_z = sqrt(1/6) (n - 1), and RP_l below."""
     import math
 
-    from kinrel.fleet.store import import_iso9283, load_fleet
+    from kinrel.fleet.records import load_fleet
+    from kinrel.fleet.store import import_iso9283
 
     add_two(engine)
     f = write(tmp_path / "m.csv", "pose_id,x,y,z\nP1,101,200,300\nP1,99,200,300\nP1,100,202,300.5\nP1,100,198,299.5\n")

@@ -45,7 +45,7 @@ import numpy as np
 
 from kinrel._core.validation import KinrelError, check_nonnegative, check_positive, check_probability
 from kinrel.fleet.intensity import mean_cumulative_function, shared_intensity_test
-from kinrel.fleet.store import FleetData, RobotData, load_fleet
+from kinrel.fleet.records import FleetData, RobotData, load_fleet
 from kinrel.lifetime import first_crossing, fit_degradation, fit_power_law, forecast_reliability, weibull_phi
 
 __all__ = ["Alert", "TargetStatus", "RobotStatus", "FleetStatus", "robot_status", "fleet_status", "RobotForecast",

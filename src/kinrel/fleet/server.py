@@ -29,7 +29,8 @@ from kinrel._core.jsonio import dumps
 from kinrel._core.validation import KinrelError
 from kinrel.fleet.compute import fleet_status, robot_forecast
 from kinrel.fleet.pages import fleet_page, robot_page
-from kinrel.fleet.store import Conflict, UnknownRobot, load_fleet, open_db, post_check, post_failure
+from kinrel.fleet.records import load_fleet
+from kinrel.fleet.store import Conflict, UnknownRobot, open_db, post_check, post_failure
 
 __all__ = ["create_app"]
 

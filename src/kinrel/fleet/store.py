@@ -43,8 +43,8 @@ from kinrel.lifetime.logs import read_csv_rows
 
 __all__ = [
     "database_url", "open_db", "init_db", "schema_revision", "add_robot", "import_checks", "import_failures",
-    "add_calibration", "import_iso9283", "post_check", "post_failure", "ImportResult", "FleetData", "RobotData", "load_fleet",
-    "integrity_check", "robot_serials", "UnknownRobot", "Conflict",
+    "add_calibration", "import_iso9283", "post_check", "post_failure", "ImportResult", "integrity_check", "robot_serials",
+    "UnknownRobot", "Conflict",
 ]
 
 VERSION_TABLE = "kinrel_schema_version"
@@ -686,70 +686,3 @@ def add_calibration(engine, serial: str, *, hours: float, date, reset: str = "to
             raise Conflict(f"hours: robot {serial!r} already has a calibration at {hours:g} h")
         conn.execute(insert(calibrations).values(robot_id=rid, hours=hours, date=when, reset=reset, gamma=gamma, note=note))
     return {"serial": serial, "hours": hours, "date": when, "reset": reset, "gamma": gamma}
-
-
-# ----------------------------------------------------------------------------- reading
-@dataclass(frozen=True, eq=False)
-class RobotData:
-    """Everything stored about one robot (rows as dicts, sorted by hours)."""
-
-    serial: str
-    model: str
-    model_kind: str
-    cell: str
-    commissioned: str
-    study_path: str | None
-    study_toml: str | None
-    targets: tuple
-    checks: tuple
-    failures: tuple
-    calibrations: tuple
-
-
-@dataclass(frozen=True, eq=False)
-class FleetData:
-    robots: tuple[RobotData, ...]
-
-    def robot(self, serial: str) -> RobotData:
-        for r in self.robots:
-            if r.serial == serial:
-                return r
-        raise UnknownRobot(f"serial: unknown robot {serial!r}; the fleet has {len(self.robots)} robot(s)")
-
-
-def load_fleet(engine, serials: Iterable[str] | None = None) -> FleetData:
-    """Read the robots (all, or those named) and their rows: one query a table."""
-    from sqlalchemy import select
-
-    with engine.connect() as conn:
-        q = select(robots).order_by(robots.c.serial)
-        wanted = None if serials is None else sorted(set(serials))
-        if wanted is not None:
-            q = q.where(robots.c.serial.in_(wanted))
-        rrows = [dict(r._mapping) for r in conn.execute(q)]
-        if wanted is not None and len(rrows) != len(wanted):
-            have = {r["serial"] for r in rrows}
-            raise UnknownRobot(f"serial: unknown robot {[s for s in wanted if s not in have][0]!r}")
-        by_id = {r["id"]: {"t": [], "c": [], "f": [], "k": []} for r in rrows}
-
-        def gather(table, key, cols, order):
-            q = select(table.c.robot_id, *[table.c[c] for c in cols]).order_by(table.c.robot_id, *[table.c[o] for o in order])
-            if wanted is not None:
-                q = q.where(table.c.robot_id.in_(list(by_id)))
-            for r in conn.execute(q):
-                m = r._mapping
-                if m["robot_id"] in by_id:
-                    by_id[m["robot_id"]][key].append({c: m[c] for c in cols})
-
-        gather(targets, "t", ("name", "q_rad"), ("id",))
-        gather(checks, "c", ("time", "hours", "measure", "measure_kind", "sigma_x_mm", "sigma_y_mm", "sigma_z_mm",
-                             "rp_mm", "ap_mm"), ("hours",))
-        gather(failures, "f", ("hours", "date", "component", "accuracy"), ("hours",))
-        gather(calibrations, "k", ("hours", "date", "reset", "gamma", "note"), ("hours",))
-    out = []
-    for r in rrows:
-        g = by_id[r["id"]]
-        tg = tuple({"name": t["name"], "q": json.loads(t["q_rad"])} for t in g["t"])
-        out.append(RobotData(r["serial"], r["model"], r["model_kind"], r["cell"], r["commissioned"], r["study_path"],
-                             r["study_toml"], tg, tuple(g["c"]), tuple(g["f"]), tuple(g["k"])))
-    return FleetData(tuple(out))
