@@ -32,7 +32,7 @@ lint: $(STAMP)
 # the API reference from the docstrings (numpydoc), public API of each sub-package; any warning fails
 API_MODULES = kinrel kinrel.geometry kinrel.uncertainty kinrel.domains kinrel.reliability \
               kinrel.reliability.analytic kinrel.reliability.montecarlo kinrel.workspace \
-              kinrel.measurement kinrel.lifetime kinrel.study kinrel.report
+              kinrel.measurement kinrel.lifetime kinrel.study kinrel.report kinrel.fleet
 docs: $(STAMP)
 	rm -rf build/docs
 	$(PY) -W error -m pdoc -d numpy --math --no-show-source -o build/docs $(API_MODULES)
