@@ -19,6 +19,7 @@ _COMMANDS = (
     "fk",
     "ik",
     "assess",
+    "sensitivity",
     "map",
     "best",
     "trajectory",
@@ -30,6 +31,9 @@ _COMMANDS = (
     "fit_errors",
     "calibrate",
     "report",
+    "demo",
+    "fleet",
+    "serve",
 )
 
 

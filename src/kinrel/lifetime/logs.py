@@ -27,6 +27,7 @@ from typing import Literal, Mapping
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, summary
 from kinrel._core.validation import KinrelError, as_float_array, check_choice
 
 __all__ = ["FailureLog", "read_failure_log"]
@@ -50,6 +51,7 @@ _LIVES_WAY_OUT = ("if the rows are ages of independent components (suspensions i
                   "as kind='lives' (kinrel weibull --kind lives)")
 
 
+@summary("kind", field_item(lambda g: g.hours.size, "rows"), "n_failures", "n_censored", field_item("end_hours", "end_h"), "source")
 @dataclass(frozen=True)
 class FailureLog:
     """A failure log: one row per event, in file order.
@@ -104,7 +106,7 @@ class FailureLog:
             raise KinrelError(f"{where}: expected at least one event, got none")
         if not failure.any():
             raise KinrelError(f"{where}: type: expected at least one failure, got "
-                              f"{n} censored row(s) and no failures")
+                              f"{n} censored row(s) and no failures (a failure row's type is failure, f, fail or failed)")
         for i in range(n):
             h = hours[i]
             if h < 0 or (failure[i] and h == 0):
@@ -133,7 +135,8 @@ class FailureLog:
                     i, j = idx[bad[0] + 1], idx[bad[0]]
                     raise KinrelError(
                         f"{where}: line {lines[i]}: date: expected dates in order in a repairable log, "
-                        f"got {d[bad[0] + 1]} after {d[bad[0]]} (line {lines[j]})")
+                        f"got {d[bad[0] + 1]} after {d[bad[0]]} (line {lines[j]}); correct the date, or drop the date column; "
+                        f"{_LIVES_WAY_OUT}")
         object.__setattr__(self, "hours", hours)
         object.__setattr__(self, "failure", failure)
         object.__setattr__(self, "accuracy", accuracy & failure)
@@ -141,6 +144,18 @@ class FailureLog:
         object.__setattr__(self, "lines", lines)
 
     # -- summaries -------------------------------------------------------------------
+    def to_dataframe(self):
+        """One row per event, in file order (needs pandas): ``time_h``, ``failure``, ``accuracy``
+        (where the log has it), ``date`` (where it has dates), ``line``."""
+        cols = {"time_h": self.hours, "failure": self.failure}
+        if self.accuracy is not None:
+            cols["accuracy"] = self.accuracy
+        if self.dates is not None:
+            cols["date"] = self.dates
+        if self.lines is not None:
+            cols["line"] = self.lines
+        return dataframe(cols, "FailureLog")
+
     @property
     def n_failures(self) -> int:
         return int(self.failure.sum())
@@ -178,7 +193,8 @@ class FailureLog:
         """
         if not self.accuracy.any():
             raise KinrelError(f"failure log {self.source}: accuracy: expected at least one failure "
-                              "flagged as affecting accuracy, got none")
+                              "flagged as affecting accuracy, got none (set the 'accuracy' column to true on those rows, "
+                              "or drop --accuracy-only)")
         if self.kind == "lives":
             return FailureLog(self.hours, self.accuracy, self.accuracy, self.dates, "lives",
                               self.lines, self.source)
@@ -195,7 +211,8 @@ class FailureLog:
         """A repairable log observed until ``end_hours`` (>= the last failure): its failures
         plus, when later than the last failure, a censored end row."""
         if self.kind != "repairable":
-            raise KinrelError("end_time: only a repairable log has an end of observation")
+            raise KinrelError("end_time: only a repairable log has an end of observation, got a lives log "
+                              "(leave out the end time, or read one system's log as kind='repairable')")
         end = float(end_hours)
         last = float(self.failure_hours.max())
         if not end >= last:

@@ -47,6 +47,7 @@ from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
+from kinrel._core.display import dataframe, field_item, summary, vector_columns
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.kinematics import fk
@@ -75,6 +76,9 @@ __all__ = ["ReliabilityMap", "joint_map", "plane_map"]
 
 
 # ==================================================================== the map container
+@summary("kind", "method", field_item(lambda m: " x ".join(m.axis_names), "axes"), field_item("reliability", "grid"),
+         field_item(lambda m: int(m.reachable.sum()), "reachable"),
+         field_item(lambda m: (np.nanmin(m.reliability), np.nanmax(m.reliability)) if m.reachable.any() else None, "R_range", fmt="prob"))
 @dataclass(frozen=True, eq=False)
 class ReliabilityMap:
     """A reliability map over a 2-D grid (arrays of shape (n0, n1), C order).
@@ -119,6 +123,9 @@ class ReliabilityMap:
     angle : (n0, n1) float or None
         Plane maps with a free tool axis: the chosen rotation about the tool z axis (rad; the
         cell's pose is ``T Rz(angle)``), NaN where unreachable; None otherwise.
+    excluded : (n0, n1) bool or None
+        Maps with a keep-out (:mod:`kinrel.workspace.keepout`): cells the arm reaches only by
+        entering a keep-out volume (they are also unreachable); None without a keep-out.
     """
 
     kind: str
@@ -149,6 +156,10 @@ class ReliabilityMap:
     method: str = "analytic"
     metadata: Mapping[str, Any] = field(default_factory=dict)
     angle: np.ndarray | None = None
+    excluded: np.ndarray | None = None
+    #: Second-order minus first-order R per cell (n0, n1) (the validity indicator's shift;
+    #: NaN where unreachable); None for maps made without it (e.g. read back from a file).
+    first_order_shift: np.ndarray | None = None
 
     ARRAYS = ("reachable", "reliability", "failure_probability", "position_reliability", "orientation_reliability",
               "limiting", "half_width", "samples", "analytic", "condition_number", "sigma_min", "elbow", "wrist",
@@ -157,14 +168,31 @@ class ReliabilityMap:
 
     def __post_init__(self):
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
-        for name in self.ARRAYS + (("angle",) if self.angle is not None else ()):
+        for name in self.ARRAYS + self._optional() + (("first_order_shift",) if self.first_order_shift is not None else ()):
             a = np.asarray(getattr(self, name))
             a.setflags(write=False)
             object.__setattr__(self, name, a)
 
+    def _optional(self) -> tuple[str, ...]:
+        return tuple(k for k in ("angle", "excluded") if getattr(self, k) is not None)
+
     @property
     def shape(self) -> tuple[int, int]:
         return tuple(self.reliability.shape)
+
+    @property
+    def envelope(self) -> np.ndarray | None:
+        """The operational envelope (n0, n1) bool: reachable cells where the first-order R is trusted.
+
+        ``|first_order_shift| <= TRUST_SHIFT`` (:mod:`kinrel.reliability.analytic.secondorder`,
+        calibrated against exact Monte Carlo: docs/beyond-first-order.md); None without the layer.
+        """
+        if self.first_order_shift is None:
+            return None
+        from kinrel.reliability.analytic.secondorder import TRUST_SHIFT
+
+        with np.errstate(invalid="ignore"):
+            return self.reachable & (np.abs(self.first_order_shift) <= TRUST_SHIFT)
 
     def region(self, r_min: float) -> np.ndarray:
         """Workspace pre-screening: the (n0, n1) mask of reachable cells with R >= ``r_min``."""
@@ -246,7 +274,8 @@ class ReliabilityMap:
                  "orientation_reliability", "limiting", "condition_number", "sigma_min", "elbow_rad", "wrist_rad",
                  "shoulder_m", "position_sigma_max_m", "orientation_sigma_max_rad"]
                 + [f"position_sigma_{a}_m" for a in "xyz"] + [f"orientation_sigma_{a}_rad" for a in "xyz"]
-                + ["branch"] + (["angle_rad"] if self.angle is not None else []) + [f"q{k + 1}_rad" for k in range(n)]
+                + ["branch"] + (["angle_rad"] if self.angle is not None else [])
+                + (["keep_out"] if self.excluded is not None else []) + [f"q{k + 1}_rad" for k in range(n)]
                 + [f"{a}_m" for a in "xyz"])
 
     def to_csv(self, path) -> None:
@@ -276,12 +305,44 @@ class ReliabilityMap:
                     row += [g(v) for v in self.position_sigma[i, j]] + [g(v) for v in self.orientation_sigma[i, j]]
                     row += [self.branch_labels[b] if b >= 0 and self.branch_labels else ""]
                     row += [] if self.angle is None else [g(self.angle[i, j])]
+                    row += [] if self.excluded is None else [int(self.excluded[i, j])]
                     row += [g(v) for v in self.q[i, j]] + [g(v) for v in self.position[i, j]]
                     w.writerow(row)
 
+    def to_dataframe(self):
+        """One row per cell (C order) as a ``pandas.DataFrame``, in user units (needs pandas).
+
+        Columns: ``i``, ``j``, the grid coordinates ``{axis}_deg`` (joint maps) or
+        ``{axis}_mm`` (plane maps), ``reachable``, ``reliability``, ``half_width`` and the
+        interval ``ci_low``/``ci_high`` = R -/+ half-width clipped to [0, 1], ``failure_probability``,
+        ``samples``, ``analytic``, ``position_reliability``, ``orientation_reliability``,
+        ``limiting`` (name; None where unreachable), ``condition_number``, ``branch`` (label or
+        None), ``angle_deg`` (free tool axis only), ``q1_deg`` ... and the tool position
+        ``x_mm``, ``y_mm``, ``z_mm``. NaN where unreachable.
+        """
+        unit = "deg" if self.kind == "joints" else "mm"
+        g0, g1 = np.meshgrid(self.axes[0], self.axes[1], indexing="ij")
+        i, j = np.indices(self.shape)
+        r, hw = self.reliability.ravel(), self.half_width.ravel()
+        lim, br = self.limiting.ravel(), self.branch.ravel()
+        cols = {"i": i.ravel(), "j": j.ravel(), **vector_columns(np.stack([g0, g1], -1), self.axis_names, unit),
+                "reachable": self.reachable.ravel(), "reliability": r, "half_width": hw,
+                "ci_low": np.clip(r - hw, 0.0, 1.0), "ci_high": np.clip(r + hw, 0.0, 1.0),
+                "failure_probability": self.failure_probability.ravel(), "samples": self.samples.ravel(),
+                "analytic": self.analytic.ravel(), "position_reliability": self.position_reliability.ravel(),
+                "orientation_reliability": self.orientation_reliability.ravel(),
+                "limiting": [LIMITING[k] if k >= 0 else None for k in lim.tolist()],
+                "condition_number": self.condition_number.ravel(),
+                "branch": [self.branch_labels[b] if b >= 0 and self.branch_labels else None for b in br.tolist()]}
+        if self.angle is not None:
+            cols.update(vector_columns(self.angle[..., None], ["angle"], "deg"))
+        cols.update(vector_columns(self.q, [f"q{k + 1}" for k in range(self.q.shape[-1])], "deg"))
+        cols.update(vector_columns(self.position, ["x", "y", "z"], "mm"))
+        return dataframe(cols, "ReliabilityMap")
+
     def to_npz(self, path) -> None:
         """Every array plus the axes and a JSON header (``np.load(path)``; :meth:`from_npz`)."""
-        arrays = {k: getattr(self, k) for k in self.ARRAYS + (("angle",) if self.angle is not None else ())}
+        arrays = {k: getattr(self, k) for k in self.ARRAYS + self._optional()}
         header = {"kind": self.kind, "axis_names": list(self.axis_names), "branch_labels": list(self.branch_labels),
                   "method": self.method, "metadata": jsonable(dict(self.metadata))}
         np.savez_compressed(path, axis0=self.axes[0], axis1=self.axes[1], header=np.array(json.dumps(header)), **arrays)
@@ -290,7 +351,7 @@ class ReliabilityMap:
     def from_npz(cls, path) -> "ReliabilityMap":
         with np.load(path, allow_pickle=False) as z:
             h = json.loads(str(z["header"]))
-            arrays = {k: z[k] for k in cls.ARRAYS + (("angle",) if "angle" in z.files else ())}
+            arrays = {k: z[k] for k in cls.ARRAYS + tuple(k for k in ("angle", "excluded") if k in z.files)}
             return cls(kind=h["kind"], axis_names=tuple(h["axis_names"]), axes=(z["axis0"], z["axis1"]),
                        branch_labels=tuple(h["branch_labels"]), method=h["method"], metadata=h["metadata"], **arrays)
 
@@ -320,6 +381,8 @@ class MapJob:
     max_samples: int = 1 << 22
     free_axis: str = "none"
     angles: int = 36
+    keep_out: Any = None  # kinrel.workspace.keepout.KeepOut
+    validity: bool = False  # also the first-order validity layer (first_order_shift)
 
     @property
     def shape(self):
@@ -350,18 +413,30 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
         q[:, job.joints[0]] = a0
         q[:, job.joints[1]] = a1
         reach = model.within_limits(q)
+        if job.keep_out is not None:
+            blocked = reach & job.keep_out.collides(model, q)
+            reach = reach & ~blocked
         pos_w = fk(model, q, limits="ignore")[:, :3, 3]
     elif job.free_axis == "tool_z":
         P = job.origin + a0[:, None] * job.plane_axes[0] + a1[:, None] * job.plane_axes[1]
         poses = make_transform(np.broadcast_to(job.rotation, (m, 3, 3)), P)
         q, angle, _, pick = free_axis_search(errors, job.domain, poses, angles=job.angles).best()
         reach = pick >= 0
+        if job.keep_out is not None:  # the chosen angle and branch only (docs/maps.md)
+            blocked = reach & job.keep_out.collides(model, np.where(reach[:, None], q, np.nan))
+            reach = reach & ~blocked
         branch = pick.astype(np.int16)
         pos_w = P
     else:
         P = job.origin + a0[:, None] * job.plane_axes[0] + a1[:, None] * job.plane_axes[1]
         poses = make_transform(np.broadcast_to(job.rotation, (m, 3, 3)), P)
         Qc, valid, _ = ik_candidates(model, poses)
+        if job.keep_out is not None:  # the most reliable branch among those that stay out
+            before = valid.any(axis=1)
+            rows, cols = np.nonzero(valid)
+            valid = valid.copy()
+            valid[rows, cols] = ~job.keep_out.collides(model, Qc[rows, cols])
+            blocked = before & ~valid.any(axis=1)
         reach = valid.any(axis=1)
         rows, cols = np.nonzero(valid)
         ev = evaluate_checked(errors, job.domain, Qc[rows, cols], singularities=False, parts=False)
@@ -379,9 +454,12 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
     }
     if job.free_axis == "tool_z":
         out["angle"] = np.where(reach, angle, np.nan)
+    if job.keep_out is not None:
+        out["excluded"] = blocked
     fl = np.full(m, np.nan)
     for k in FLOAT_FIELDS + SING_FIELDS + ("half_width", "analytic"):
-        out[k] = fl.copy()
+        if k != "first_order_shift" or job.validity:
+            out[k] = fl.copy()
     out["position_sigma"] = np.full((m, 3), np.nan)
     out["orientation_sigma"] = np.full((m, 3), np.nan)
     out["limiting"] = np.full(m, -1, np.int8)
@@ -389,7 +467,7 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
     r = np.flatnonzero(reach)
     if r.size:
         ev = cell_reliability(errors, job.domain, q[r], idx[r], method=job.method, ci_half_width=job.ci_half_width,
-                              seed_entropy=job.seed_entropy, max_samples=job.max_samples)
+                              seed_entropy=job.seed_entropy, max_samples=job.max_samples, validity=job.validity)
         for k, v in ev.items():
             out[k][r] = v
     out.pop("analytic_error", None)
@@ -399,7 +477,7 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
 def _assemble(job: MapJob, parts: list[dict], method: str, metadata: dict, axis_names, labels) -> ReliabilityMap:
     n0, n1 = job.shape
     arrays = {}
-    for k in ReliabilityMap.ARRAYS + (("angle",) if "angle" in parts[0] else ()):
+    for k in ReliabilityMap.ARRAYS + tuple(k for k in ("angle", "excluded", "first_order_shift") if k in parts[0]):
         v = np.concatenate([p[k] for p in parts], axis=0)
         arrays[k] = v.reshape((n0, n1) + v.shape[1:])
     return ReliabilityMap(kind=job.kind, axis_names=tuple(axis_names), axes=tuple(np.asarray(a) for a in job.axes),
@@ -412,7 +490,7 @@ def _run(job: MapJob, execution: Execution, *, spec_extra, axis_names, labels) -
     spec = {"job": "map", "kind": job.kind, "axes": [np.asarray(a).tolist() for a in job.axes], "method": job.method,
             "ci_half_width": job.ci_half_width if job.method != "analytic" else None,
             "seed_entropy": job.seed_entropy if job.method != "analytic" else None,
-            "model": fingerprint(errors, job.domain), **spec_extra}
+            "model": fingerprint(errors, job.domain), **({"validity": True} if job.validity else {}), **spec_extra}
     run = run_chunks(map_chunk, job, job.cells, spec=spec, execution=execution, label=f"{job.kind} map")
     meta = {"robot": errors.model.name, "grid": list(job.shape), "method": job.method,
             "ci_half_width": job.ci_half_width if job.method != "analytic" else None,
@@ -460,6 +538,8 @@ def joint_map(
     seed: int | None = 0,
     execution: Execution | None = None,
     metadata: Mapping | None = None,
+    keep_out=None,
+    validity: bool = False,
 ) -> ReliabilityMap:
     """R over a grid of two joints, the others fixed at ``q_ref`` (paper Figure 9).
 
@@ -486,6 +566,13 @@ def joint_map(
         scale-out, incremental output and progress (:class:`kinrel.workspace.Execution`).
     metadata : mapping, optional
         Recorded in the map's metadata and the run specification.
+    keep_out : KeepOut, optional
+        Keep-out volumes (:mod:`kinrel.workspace.keepout`): configurations that enter one
+        are unreachable and flagged in ``excluded``.
+    validity : bool
+        Also the first-order validity layer ``first_order_shift`` and with it
+        :attr:`ReliabilityMap.envelope` (the second-order R per cell: several times the
+        first-order cost, so off by default; the report turns it on).
 
     Returns
     -------
@@ -515,9 +602,15 @@ def joint_map(
     elif method == "cv":
         errors.require_gaussian("the control-variate map (use method='mc')")
     job = MapJob(PortableErrors(errors), domain, "joints", axes, method, h, _seed_for(seed, execution),
-                 q_ref=q_ref, joints=tuple(js))
+                 q_ref=q_ref, joints=tuple(js), keep_out=keep_out, validity=bool(validity))
     return _run(job, execution.with_chunk_size(4096 if method == "analytic" else 512), axis_names=names, labels=(),
-                spec_extra={"q_ref": q_ref.tolist(), "joints": [j + 1 for j in js], **dict(metadata or {})})
+                spec_extra={"q_ref": q_ref.tolist(), "joints": [j + 1 for j in js], **_keep_out_spec(keep_out),
+                            **dict(metadata or {})})
+
+
+def _keep_out_spec(keep_out) -> dict:
+    """The keep-out's entry of a map's specification and metadata (none without one)."""
+    return {} if keep_out is None else {"keep_out": keep_out.to_dict()}
 
 
 def _user_range(model: RobotModel, j: int, q_ref) -> tuple[float, float]:
@@ -562,6 +655,8 @@ def plane_map(
     metadata: Mapping | None = None,
     free_axis: Literal["none", "tool_z"] = "none",
     angles: int = 36,
+    keep_out=None,
+    validity: bool = False,
 ) -> ReliabilityMap:
     """R over a workspace plane for a fixed tool orientation (paper Figure 17).
 
@@ -591,6 +686,12 @@ def plane_map(
         ``tool_z``: a symmetric tool; every cell takes the most reliable rotation about the
         tool z axis (``angles`` grid over one turn, then refined) and its branch.
     angles : int
+    keep_out : KeepOut, optional
+        Keep-out volumes (:mod:`kinrel.workspace.keepout`): each cell keeps the most
+        reliable branch that stays out of them (with a free axis: the chosen branch and
+        angle are tested); cells without one are unreachable and flagged in ``excluded``.
+    validity : bool
+        As for :func:`joint_map`.
 
     Returns
     -------
@@ -640,9 +741,11 @@ def plane_map(
             "check the plane's height, ranges and the orientation"
         )
     job = MapJob(PortableErrors(errors), domain, "plane", axes, method, h, _seed_for(seed, execution),
-                 origin=o, plane_axes=A, rotation=Rm, free_axis="tool_z" if free else "none", angles=int(angles))
+                 origin=o, plane_axes=A, rotation=Rm, free_axis="tool_z" if free else "none", angles=int(angles),
+                 keep_out=keep_out, validity=bool(validity))
     extra = {"free_axis": "tool_z", "angles": int(angles)} if free else {}
     return _run(job, execution.with_chunk_size(2048 if method == "analytic" else 512), axis_names=("u", "v"),
                 labels=labels,
                 spec_extra={"origin": o.tolist(), "plane_axes": A.tolist(), "rotation": Rm.tolist(), **extra,
+                            **_keep_out_spec(keep_out),
                             **dict(metadata or {})})
