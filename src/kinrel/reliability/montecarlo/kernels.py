@@ -536,74 +536,60 @@ def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
             G[l] = G[l] & (g >= lo) & (g <= hi)
 
 
-@nb.njit(cache=True, nogil=True)
-def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
-                 means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
-                 out):
-    """Counts (the columns of COUNT_COLUMNS) of one block of samples per task t in t0 .. t1 - 1:
-    samples tstart[t] .. tstart[t] + tsize[t] - 1 of the stream keys[c] of cell c = tcell[t],
-    with that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells).
-
-    Serial and without the GIL: ``sampling.count_cells`` runs disjoint task ranges on threads.
-    (A Numba parallel loop would cost seconds more of compilation on every first run.)
-    A task's counts depend only on its row, never on the range or the thread."""
+@nb.njit(cache=True, parallel=True)
+def _block_counts(keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
+                  means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
+                  out):
+    """Counts (the columns of COUNT_COLUMNS) of one block of samples per task t: samples
+    tstart[t] .. tstart[t] + tsize[t] - 1 of the stream keys[c] of cell c = tcell[t], with
+    that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells)."""
     k = means.shape[0]
     L = LANES
-    S, I, W, U, Z, E, P, C, Sn, F = lane_scratch(k)
-    XL = np.empty((7, L))
-    G = np.empty(L, dtype=np.bool_)
-    for t in range(t0, t1):
-        _task(t, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
-              means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
-              out, S, I, W, U, Z, E, P, C, Sn, F, XL, G)
-
-
-@nb.njit(cache=True, nogil=True)
-def _task(t, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
-          means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
-          out, S, I, W, U, Z, E, P, C, Sn, F, XL, G):
-    L = LANES
-    c = tcell[t]
-    key = keys[c]
-    vc = vals[c]
-    c0c = c0[c]
-    s0c = s0[c]
-    kc = consts[c]
-    Jc = J[c]
-    i0 = tstart[t]
-    i1 = i0 + tsize[t]
-    ny = 0
-    nc = 0
-    nyc = 0
-    npos = 0
-    nori = 0
-    npc = 0
-    noc = 0
-    for g0 in range(i0, i1, L):
-        nl = min(L, i1 - g0)
-        _lane_normals(key, g0, S, I, U, W, Z)
-        _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-        _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, C, Sn)
-        contains_lanes(dcodes, dparams, P, F)
-        for l in range(nl):
-            npos += F[0, l]
-            nori += F[1, l]
-            ny += F[2, l]
-        if do_lin:
-            _lane_linear_inside(Jc, E, XL, G, qM, qo, qptr, rG, rlo, rhi)
+    for t in nb.prange(tcell.shape[0]):
+        S, I, W, U, Z, E, P, C, Sn, F = lane_scratch(k)
+        XL = np.empty((7, L))
+        G = np.empty(L, dtype=np.bool_)
+        c = tcell[t]
+        key = keys[c]
+        vc = vals[c]
+        c0c = c0[c]
+        s0c = s0[c]
+        kc = consts[c]
+        Jc = J[c]
+        i0 = tstart[t]
+        i1 = i0 + tsize[t]
+        ny = 0
+        nc = 0
+        nyc = 0
+        npos = 0
+        nori = 0
+        npc = 0
+        noc = 0
+        for g0 in range(i0, i1, L):
+            nl = min(L, i1 - g0)
+            _lane_normals(key, g0, S, I, U, W, Z)
+            _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, C, Sn)
+            contains_lanes(dcodes, dparams, P, F)
             for l in range(nl):
-                nc += G[l]
-                nyc += G[l] & F[2, l]
-                npc += G[l] & F[0, l]
-                noc += G[l] & F[1, l]
-    out[t, 0] = ny
-    out[t, 1] = nc
-    out[t, 2] = nyc
-    out[t, 3] = i1 - i0
-    out[t, 4] = npos
-    out[t, 5] = nori
-    out[t, 6] = npc
-    out[t, 7] = noc
+                npos += F[0, l]
+                nori += F[1, l]
+                ny += F[2, l]
+            if do_lin:
+                _lane_linear_inside(Jc, E, XL, G, qM, qo, qptr, rG, rlo, rhi)
+                for l in range(nl):
+                    nc += G[l]
+                    nyc += G[l] & F[2, l]
+                    npc += G[l] & F[0, l]
+                    noc += G[l] & F[1, l]
+        out[t, 0] = ny
+        out[t, 1] = nc
+        out[t, 2] = nyc
+        out[t, 3] = i1 - i0
+        out[t, 4] = npos
+        out[t, 5] = nori
+        out[t, 6] = npc
+        out[t, 7] = noc
 
 
 @nb.njit(cache=True)
