@@ -439,3 +439,42 @@ def test_map_envelope_layer():
     i, j = 1, 1
     v = first_order_validity(Problem(em, m.q[i, j], st.tolerance))  # the one-pose path
     assert m.first_order_shift[i, j] == pytest.approx(v["r_shift"], abs=1e-9)
+
+
+# ----------------------------------------------------------------------------- study files
+def _gennorm_study(tmp_path, law: str) -> str:
+    text = open("examples/fanuc_lrmate200id7l_insertion.toml", encoding="utf-8").read()
+    assert "[errors.sigma_deg]" in text
+    text = text.replace("[errors.sigma_deg]", f"[errors.laws]\ntheta_2 = {law}\n\n[errors.sigma_deg]", 1)
+    p = tmp_path / "gennorm.toml"
+    p.write_text(text, encoding="utf-8")
+    return str(p)
+
+
+def test_study_file_declares_a_generalised_normal_law(tmp_path):
+    import kinrel
+
+    st = kinrel.load_study(_gennorm_study(tmp_path, '{ type = "gennorm", sigma_deg = 0.05, shape = 1.0 }'))
+    law = st.errors.laws[st.errors.names.index("theta_2")]
+    assert isinstance(law, GeneralizedNormal)
+    assert law.sigma == pytest.approx(math.radians(0.05), rel=1e-12) and law.shape == 1.0
+    # the Laplace law's kurtosis (6) is what the unscented method sees
+    assert law.kurtosis == pytest.approx(stats.laplace.stats(moments="k") + 3, rel=1e-12)
+    r = kinrel.assess(st, method="unscented")
+    assert all(0.0 < x.reliability < 1.0 for x in r)
+    mc = kinrel.assess(st, method="mc", samples=40_000)  # the fused sampler draws the law from the file too
+    assert all(m.method == "mc" and 0.0 < m.reliability < 1.0 for m in mc)
+
+
+@pytest.mark.parametrize("law, message", [
+    ('{ type = "gennorm", sigma_deg = 0.05 }', "shape"),
+    ('{ type = "gennorm", sigma_deg = 0.05, shape = 0.1 }', "[0.5, 100]"),
+    ('{ type = "gennorm", sigma_mm = 0.05, shape = 1.0 }', "angle unit"),
+    ('{ type = "gennorm", sigma_deg = 0.05, shape = "wide" }', "shape"),
+])
+def test_study_file_generalised_normal_errors(tmp_path, law, message):
+    import kinrel
+
+    with pytest.raises(KinrelError, match=None) as exc:
+        kinrel.load_study(_gennorm_study(tmp_path, law))
+    assert message in str(exc.value)

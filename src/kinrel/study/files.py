@@ -22,7 +22,17 @@ from kinrel._core.validation import KinrelError
 from kinrel.geometry.model import RobotModel
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import make_transform, wpr_to_matrix
-from kinrel.uncertainty.errormodel import GROUPS, ErrorModel, Mixture, Normal, TruncatedNormal, Uniform, is_angle, parameter_group
+from kinrel.uncertainty.errormodel import (
+    GROUPS,
+    ErrorModel,
+    GeneralizedNormal,
+    Mixture,
+    Normal,
+    TruncatedNormal,
+    Uniform,
+    is_angle,
+    parameter_group,
+)
 
 __all__ = ["Study", "Target", "load_study", "parse_study", "parse_keep_out"]
 
@@ -339,7 +349,7 @@ def _errors(model: RobotModel, raw: Mapping, where="errors") -> ErrorModel:
         if n not in model.parameter_index:
             raise KinrelError(f"{w}: unknown parameter for robot {model.name}")
         if not isinstance(spec, Mapping) or "type" not in spec:
-            raise KinrelError(f"{w}: expected a table with type = normal|uniform|truncnormal|mixture")
+            raise KinrelError(f"{w}: expected a table with type = normal|uniform|truncnormal|mixture|gennorm")
         kind = "angle" if is_angle(n) else "length"
         t = spec["type"]
         if t == "normal":
@@ -353,8 +363,13 @@ def _errors(model: RobotModel, raw: Mapping, where="errors") -> ErrorModel:
             laws[n] = Mixture(_number(spec.get("weight", 0.5), f"{w}.weight"),
                               tuple(_vector(_quantity(spec, "means", kind, w), 2, f"{w}.means")),
                               tuple(_vector(_quantity(spec, "sigmas", kind, w), 2, f"{w}.sigmas")))
+        elif t == "gennorm":
+            if "shape" not in spec:
+                raise KinrelError(f"{w}.shape: expected the generalised normal's shape (2 normal, 1 Laplace, "
+                                  "large: near uniform), got none")
+            laws[n] = GeneralizedNormal(_quantity(spec, "sigma", kind, w), _number(spec["shape"], f"{w}.shape"))
         else:
-            raise KinrelError(f"{w}.type: expected one of normal, uniform, truncnormal, mixture; got {t!r}")
+            raise KinrelError(f"{w}.type: expected one of normal, uniform, truncnormal, mixture, gennorm; got {t!r}")
     corr = []
     items = raw.get("correlations") or []
     if not isinstance(items, list):
