@@ -478,3 +478,34 @@ def test_study_file_generalised_normal_errors(tmp_path, law, message):
     with pytest.raises(KinrelError, match=None) as exc:
         kinrel.load_study(_gennorm_study(tmp_path, law))
     assert message in str(exc.value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scale,q_deg", [
+    (1.0, [0, 50, 20, 0, -110, 0]),          # the insertion study's extended target
+    (5.0, [0, 50, 33.2, 0, -123.2, 0]),     # elbow 2 deg from stretched, sigma x5
+    (20.0, [0, 50, 33.2, 0, -123.2, 0]),    # and x20
+])
+def test_second_order_moments_against_1e7_exact_samples(scale, q_deg):
+    # the issue's reference: 1e7 samples of the exact kinematics (ten independent streams of 1e6, summed)
+    from kinrel.reliability.montecarlo import sample_deviations
+
+    p = _insertion_problem(scale, q_deg)
+    so = propagate_second_order(p.errors, p.q, limits="ignore")
+    s1, s2, s3 = np.zeros(6), np.zeros(6), np.zeros(6)
+    n = 0
+    for seed in range(10):
+        x = sample_deviations(p, 1_000_000, seed=100 + seed)[0] - so.first_mean  # centred near 0: no cancellation
+        s1 += x.sum(axis=0)
+        s2 += (x * x).sum(axis=0)
+        s3 += (x * x * x).sum(axis=0)
+        n += x.shape[0]
+    m1 = s1 / n
+    var = s2 / n - m1 ** 2
+    mu3 = s3 / n - 3 * m1 * s2 / n + 2 * m1 ** 3
+    se = np.sqrt(var / n)
+    assert np.all(np.abs(m1 - (so.mean - so.first_mean)) < 4.5 * se + 1e-15)
+    assert np.all(np.abs(var - np.diag(so.cov)) < 4.5 * var * math.sqrt(2.0 / n) * 1.5 + 1e-24)
+    g1 = mu3 / var ** 1.5
+    # the skewness of the quadratic model against the samples' (standard error ~ sqrt(6 / n) = 7.7e-4)
+    assert np.all(np.abs(g1[:3] - so.skewness[:3]) < 5 * math.sqrt(6.0 / n) + 0.05 * np.abs(so.skewness[:3]))
