@@ -64,6 +64,8 @@ def as_float_array(
     numpy.ndarray
         A float64 array (a copy only when needed).
     """
+    if np.iscomplexobj(value):  # numpy would drop the imaginary part with a warning
+        raise KinrelError(f"{name}: expected real numbers, got complex values")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 import warnings
 
@@ -52,6 +53,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: an error line quotes at most this many characters of any one word (a pasted field, a file's line)
+_MAX_WORD = 160
+_LONG_WORD = re.compile(r"\S{%d,}" % (_MAX_WORD + 1))
+
+
+def _bounded(message: str) -> str:
+    """``message`` on one line with every run of more than ``_MAX_WORD`` non-blank characters cut."""
+    one = " ".join(str(message).split())
+    return _LONG_WORD.sub(lambda m: f"{m.group(0)[:_MAX_WORD - 20]}... ({len(m.group(0)):,} characters)", one)
+
+
+def _warning_line(w) -> str | None:
+    """What a user sees of a warning raised during a command (None: not for users)."""
+    if issubclass(w.category, ResourceWarning):
+        return None  # an unclosed file is a bug of kinrel's, not something a user can act on
+    if issubclass(w.category, RuntimeWarning) and "numpy" in str(w.filename).replace("\\", "/"):
+        return f"numerical trouble in the computation ({w.message}); some values may be inf or NaN"
+    return _bounded(str(w.message))
+
+
+def _check_args(args) -> None:
+    """Options every command shares the meaning of (checked once here)."""
+    seed = getattr(args, "seed", None)
+    if seed is not None and not isinstance(seed, bool) and isinstance(seed, int) and seed < 0:
+        raise KinrelError(f"--seed: expected an integer >= 0, got {seed}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -59,12 +87,21 @@ def main(argv: list[str] | None = None) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
+                _check_args(args)
                 return int(args.func(args) or 0)
             finally:
+                seen = set()
                 for w in caught:
-                    sys.stderr.write(f"kinrel: warning: {w.message}\n")
+                    line = _warning_line(w)
+                    if line is not None and line not in seen:
+                        seen.add(line)
+                        sys.stderr.write(f"kinrel: warning: {line}\n")
     except KinrelError as exc:
-        sys.stderr.write(f"kinrel: error: {exc}\n")
+        sys.stderr.write(f"kinrel: error: {_bounded(exc)}\n")
+        return 2
+    except MemoryError:
+        sys.stderr.write("kinrel: error: out of memory: the input or the requested work is too large for this machine; "
+                         "reduce it (fewer rows, a coarser grid, fewer samples)\n")
         return 2
     except BrokenPipeError:
         return 0

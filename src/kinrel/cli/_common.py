@@ -14,11 +14,26 @@ from kinrel._core.validation import KinrelError
 def read_numeric_csv(path: str, name: str, ncols: int) -> np.ndarray:
     """Rows of ``ncols`` numbers from a CSV file (``-`` = stdin); an optional header row is skipped."""
     try:
-        text = sys.stdin.read() if path == "-" else open(path, encoding="utf-8").read()
+        if path == "-":
+            text = sys.stdin.read()
+        else:
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
     except OSError as exc:
         raise KinrelError(f"{name}: cannot read {path!r} ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise KinrelError(f"{name}: {path!r} is not UTF-8 text (byte {exc.start}); give a CSV file of numbers") from None
     rows = []
-    for lineno, row in enumerate(csv.reader(io.StringIO(text)), start=1):
+    reader = csv.reader(io.StringIO(text))
+    lineno = 0
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            raise KinrelError(f"{name}: line {reader.line_num}: not a CSV row of numbers ({exc})") from None
+        lineno = reader.line_num
         cells = [c.strip() for c in row if c.strip() != ""]
         if not cells or cells[0].startswith("#"):
             continue
@@ -167,3 +182,86 @@ class progress_bar:
         if self._bar is not None:
             self._bar.close()
         return False
+
+
+def study_inputs(path, study=None) -> list:
+    """The files a command reads for a study: the study file and every existing file its values name
+    (``urdf``, ``accuracy_checks``, ...; relative to the study's folder), none of which an output may replace."""
+    import os
+
+    out = [path]
+    if study is None:
+        return out
+    base = os.path.dirname(os.path.abspath(path))
+
+    def walk(v, depth=0):
+        if depth > 20:
+            return
+        if isinstance(v, dict):
+            for x in v.values():
+                walk(x, depth + 1)
+        elif isinstance(v, (list, tuple)):
+            for x in v:
+                walk(x, depth + 1)
+        elif isinstance(v, str) and 0 < len(v) < 4096 and "\n" not in v and "\x00" not in v:
+            p = os.path.join(base, v)
+            try:
+                if os.path.isfile(p):
+                    out.append(p)
+            except (OSError, ValueError):
+                pass
+
+    walk(getattr(study, "raw", None))
+    return out
+
+
+def check_output_file(path, inputs, name: str = "--out"):
+    """:func:`kinrel._core.files.check_output_path` for a command's output file (before any work is done)."""
+    from kinrel._core.files import check_output_path
+
+    return check_output_path(path, inputs=[p for p in inputs if p], name=name)
+
+
+def check_output_dir(path, inputs, name: str = "--out"):
+    """An output directory: an existing directory, or a new one whose parent exists; never an input file."""
+    from pathlib import Path
+
+    p = Path(path)
+    for src in inputs:
+        if src and str(src) != "-" and Path(src).resolve() == p.resolve():
+            raise KinrelError(f"{name}: {str(p)!r} is an input of this command; choose another output")
+    if p.exists() and not p.is_dir():
+        raise KinrelError(f"{name}: {str(p)!r} exists and is not a directory; give FILE.csv, FILE.npz or a directory")
+    if not p.exists():
+        parent = p.resolve().parent
+        if not parent.is_dir():
+            raise KinrelError(f"{name}: the directory {str(parent)!r} does not exist; create it first")
+    import os
+
+    if not os.access(p if p.exists() else p.resolve().parent, os.W_OK):
+        raise KinrelError(f"{name}: cannot write in {str(p)!r} (permission denied)")
+    return p
+
+
+#: the most samples a command line run takes: 10^10 draws are hours of work for the sampling estimators
+MAX_CLI_SAMPLES = 10**10
+
+SAMPLES_HELP = ("N samples, no stopping rule (mc, qmc, lhs, cv: exactly N draws, qmc/lhs rounded to whole "
+                "randomisations; is: N draws around the design point after its search; subset: N per level, "
+                "the levels as needed)")
+
+
+def check_samples(args) -> None:
+    """--samples: positive, a budget that can finish, and not together with a stopping target."""
+    n = getattr(args, "samples", None)
+    if n is None:
+        return
+    if n <= 0:
+        raise KinrelError(f"--samples: expected a positive integer, got {n}")
+    if n > MAX_CLI_SAMPLES:
+        raise KinrelError(f"--samples: {n:.3g} samples cannot finish (at most {MAX_CLI_SAMPLES:.0e}); use a stopping "
+                          "target (--ci-half-width) or fewer samples")
+    for flag in ("ci_half_width", "rel_ci"):
+        if getattr(args, flag, None) is not None:
+            raise KinrelError(f"--samples, --{flag.replace('_', '-')}: give a fixed number of samples or a stopping "
+                              "target, not both")

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from kinrel._core.validation import KinrelError
-from kinrel.cli._common import dump_json, progress_bar
+from kinrel.cli._common import SAMPLES_HELP, check_samples, dump_json, progress_bar
 from kinrel.reliability.registry import ESTIMATORS
 
 
@@ -17,10 +19,12 @@ def register(sub) -> None:
     p.add_argument("study", metavar="STUDY.toml")
     p.add_argument("--target", metavar="NAME", help="only this target")
     p.add_argument("--method", choices=tuple(ESTIMATORS), help="estimator (default: the study's, else analytic)")
-    p.add_argument("--samples", type=int, metavar="N", help="exactly N samples (Monte Carlo; no stopping rule)")
+    p.add_argument("--samples", type=int, metavar="N", help=SAMPLES_HELP)
     p.add_argument("--ci-half-width", type=float, metavar="H", help="target 95%% CI half-width on R (default 5e-4)")
     p.add_argument("--rel-ci", type=float, metavar="F", help="target relative half-width on 1 - R (rare events)")
     p.add_argument("--seed", type=int, metavar="S", help="random seed (default 0; the same seed gives the same numbers)")
+    p.add_argument("--time-budget", type=float, metavar="S", help="stop sampling after S seconds (the interval says "
+                   "what was reached)")
     p.add_argument("--baselines", action="store_true",
                    help="also compute the paper's baselines (worst-case stack-up, joint-clearance Monte Carlo)")
     p.add_argument("--json", action="store_true", help="machine-readable output (SI)")
@@ -34,9 +38,16 @@ def study_record(study) -> dict:
         "source": study.source,
         "robot": study.model.name,
         "targets": [t.name for t in study.targets],
+        "configurations": {t.name: configuration(t) for t in study.targets},
         "parameters": study.errors.table(),
         "tolerance": study.tolerance.to_dict(),
     }
+
+
+def configuration(t) -> dict:
+    """The joint angles a target is evaluated at (SI, user convention) and how they were found (IK for a pose)."""
+    return {"q": [float(v) for v in t.q], "source": t.source, "branch": t.branch,
+            "pose": None if t.pose is None else t.pose.tolist()}
 
 
 def _ms(seconds: float | None) -> str:
@@ -47,15 +58,16 @@ def run(args) -> int:
     from kinrel.reliability import assess
     from kinrel.study.files import load_study
 
-    if args.samples is not None and args.samples <= 0:
-        raise KinrelError(f"--samples: expected a positive integer, got {args.samples}")
+    check_samples(args)
+    if args.time_budget is not None and not (0 < args.time_budget < float("inf")):
+        raise KinrelError(f"--time-budget: expected a number of seconds > 0, got {args.time_budget:g}")
     if args.ci_half_width is not None and not (0 < args.ci_half_width < 0.5):
         raise KinrelError(f"--ci-half-width: expected a number in (0, 0.5), got {args.ci_half_width:g}")
     if args.rel_ci is not None and not (0 < args.rel_ci < 1):
         raise KinrelError(f"--rel-ci: expected a number in (0, 1), got {args.rel_ci:g}")
     study = load_study(args.study)
     opts = {"samples": args.samples, "ci_half_width": args.ci_half_width, "rel_ci": args.rel_ci, "seed": args.seed,
-            "baselines": True if args.baselines else None}
+            "time_budget": args.time_budget, "baselines": True if args.baselines else None}
     with progress_bar(enabled=not args.json or sys.stderr.isatty()) as bar:
         results = assess(study, target=args.target, method=args.method, progress=bar, **opts)
     if args.json:
@@ -74,6 +86,10 @@ def run(args) -> int:
         print(f"  {r.target:<12} {r.method:<10} {r.reliability:>10.6f} {ci:>23} {fmt(r.position_reliability):>10} "
               f"{fmt(r.orientation_reliability):>10} {r.failure_probability:>10.3e} {n:>10} {r.elapsed_s * 1e3:>7.2f}ms "
               f"{_ms(r.setup_s):>9}")
+        t = next((t for t in study.targets if t.name == r.target), None)
+        if t is not None and t.pose is not None:
+            deg = ", ".join(f"{v:.3f}" for v in np.degrees(t.q))
+            print(f"      configuration (IK{'' if t.branch is None else ', branch ' + t.branch}): q = [{deg}] deg")
         for note in r.notes:
             print(f"      note: {note}")
         base = r.details.get("baselines") or {}

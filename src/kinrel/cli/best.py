@@ -79,6 +79,10 @@ def run(args) -> int:
     if not 0 <= args.limit_margin_deg < 180:
         raise KinrelError(f"--limit-margin-deg: expected a number in [0, 180), got {args.limit_margin_deg:g}")
     study = load_study(args.study)
+    if args.out:
+        from kinrel.cli._common import check_output_file, study_inputs
+
+        check_output_file(args.out, study_inputs(args.study, study))
     targets = [study.target(args.target)] if args.target else list(study.targets)
     records = []
     for t in targets:
@@ -101,7 +105,9 @@ def run(args) -> int:
         rec["branches"] = [b.to_dict() for b in ranked]
         records.append(rec)
     if args.out:
-        with open(args.out, "w", newline="", encoding="utf-8") as fh:
+        from kinrel._core.files import atomic_write
+
+        with atomic_write(args.out, newline="") as fh:
             w = csv.writer(fh)
             w.writerow(COLUMNS)
             for r in records:

@@ -46,6 +46,10 @@ def run(args) -> int:
     from kinrel.measurement import compare_to_model
     from kinrel.study.files import load_study
 
+    if not (0 < args.rel_tol and math.isfinite(args.rel_tol)):
+        raise KinrelError(f"--rel-tol: expected a finite number > 0, got {args.rel_tol:g}")
+    if not 0 < args.alpha < 1:
+        raise KinrelError(f"--alpha: expected a number in (0, 1), got {args.alpha:g}")
     study = load_study(args.study)
     names, Q, samples = load_targets(args, study, orientation=args.orientation)
     d = 6 if args.orientation else 3

@@ -118,7 +118,13 @@ def run(args) -> int:
     from kinrel.measurement import cross_validate_robot_error_model, fit_robot_error_model
     from kinrel.study.files import load_study
 
+    if args.bootstrap is not None and args.bootstrap < 2:
+        raise KinrelError(f"--bootstrap: expected at least 2 replicates, got {args.bootstrap}")
     study = load_study(args.study)
+    if args.output:
+        from kinrel.cli._common import check_output_file, study_inputs
+
+        check_output_file(args.output, study_inputs(args.study, study) + list(args.files), name="--output")
     names, Q, samples = load_targets(args, study)
     d = 3
     if args.noise_mm is not None and args.fit_noise:
@@ -138,8 +144,10 @@ def run(args) -> int:
                                 n_boot=args.bootstrap or 200, level=args.level, seed=args.seed, **kw)
     cv = cross_validate_robot_error_model(study.model, Q, samples, **kw) if args.cv else None
     if args.output:
+        from kinrel._core.files import atomic_write
+
         try:
-            with open(args.output, "w", encoding="utf-8") as fh:
+            with atomic_write(args.output) as fh:
                 fh.write(fit.to_study_toml())
         except OSError as exc:
             raise KinrelError(f"--output: cannot write {args.output!r} ({exc.strerror})") from None

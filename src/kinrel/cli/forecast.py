@@ -25,8 +25,8 @@ def run(args) -> int:
     from kinrel.study.files import load_study
     from kinrel.study.forecast import forecast_study
 
-    if args.points < 2:
-        raise KinrelError(f"--points: expected at least 2, got {args.points}")
+    if not 2 <= args.points <= 100_000:
+        raise KinrelError(f"--points: expected an integer in [2, 100000], got {args.points}")
     study = load_study(args.study)
     with progress_bar(enabled=not args.json or sys.stderr.isatty()) as bar:
         fc = forecast_study(study, target=args.target, n_times=args.points, progress=bar)

@@ -48,7 +48,11 @@ def register(sub) -> None:
 def add_scale_out(p) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, metavar="N", help="run on a local Dask cluster of N worker processes")
-    g.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster (tcp://host:port)")
+    g.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster (tcp://host:port, or tls://host:port "
+                   "with the --tls-* files); only a cluster you trust (docs/maps.md)")
+    p.add_argument("--tls-ca-file", metavar="PEM", help="TLS: the cluster's certificate authority (a tls:// scheduler)")
+    p.add_argument("--tls-cert", metavar="PEM", help="TLS: this client's certificate (may hold the key too)")
+    p.add_argument("--tls-key", metavar="PEM", help="TLS: this client's private key")
     p.add_argument("--chunk-size", type=int, metavar="N", help="items per chunk")
     p.add_argument("--out", metavar="PATH", help="output: FILE.csv / FILE.npz, or a directory (map.csv, map.npz); "
                    "finished chunks are kept beside it for --resume")
@@ -66,12 +70,39 @@ def out_paths(out: str | None, default_name: str):
     return [p / f"{default_name}.csv", p / f"{default_name}.npz"], p / "chunks"
 
 
+def check_out(out, files, chunks, inputs) -> None:
+    """Refuse outputs (result files, chunk directory) that are inputs or cannot be written, before any work."""
+    from kinrel.cli._common import check_output_dir, check_output_file
+
+    if out is None:
+        return
+    if Path(out).suffix.lower() in (".csv", ".npz"):
+        for f in files:
+            check_output_file(f, inputs)
+    else:
+        d = check_output_dir(out, inputs)
+        if d.is_dir():
+            for f in files:
+                check_output_file(f, inputs)
+    if chunks is not None and chunks.exists() and not chunks.is_dir():
+        raise KinrelError(f"--out: the chunk directory {str(chunks)!r} exists and is not a directory; move it away")
+
+
+def write_outputs(files, writer) -> None:
+    """Write each result file (atomically) once the run is complete; a directory --out is created here."""
+    for f in files:
+        f.parent.mkdir(exist_ok=True)
+        writer(f)
+
+
 def execution_options(args, chunks):
     """The checked :class:`kinrel.workspace.Execution` of the scale-out flags (``chunks``: the chunk directory)."""
     from kinrel.workspace import Execution
 
+    tls = {"ca_file": args.tls_ca_file, "cert": args.tls_cert, "key": args.tls_key}
+    tls = None if all(v is None for v in tls.values()) else tls
     return Execution(chunk_size=args.chunk_size, workers=args.workers, scheduler=args.scheduler, out=chunks,
-                     resume=args.resume, max_chunks=args.max_chunks)
+                     resume=args.resume, max_chunks=args.max_chunks, tls=tls)
 
 
 def check_common(args) -> None:
@@ -89,9 +120,15 @@ def run(args) -> int:
     check_common(args)
     if args.size is not None and min(args.size) <= 0:
         raise KinrelError(f"--size: expected grid sizes >= 1, got {args.size[0]} x {args.size[1]}")
+    from kinrel.cli._common import study_inputs
+    from kinrel.workspace.maps import check_cells
+
+    if args.size is not None:
+        check_cells(args.size)
     files, chunks = out_paths(args.out, "map")
     execution = execution_options(args, chunks)
     study = load_study(args.study)
+    check_out(args.out, files, chunks, study_inputs(args.study, study))
     overrides = dict(
         kind=args.grid,
         reference=args.target,
@@ -119,9 +156,7 @@ def run(args) -> int:
         else:
             sys.stderr.write(f"kinrel: {exc}\n")
         return 3
-    for f in files:
-        f.parent.mkdir(parents=True, exist_ok=True)
-        (m.to_npz if f.suffix.lower() == ".npz" else m.to_csv)(f)
+    write_outputs(files, lambda f: (m.to_npz if f.suffix.lower() == ".npz" else m.to_csv)(f))
     summ = m.summary(r_min)
     summ["files"] = [str(f) for f in files]
     if args.json:

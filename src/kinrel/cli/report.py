@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 from kinrel._core.validation import KinrelError
-from kinrel.cli._common import dump_json, progress_bar
+from kinrel.cli._common import SAMPLES_HELP, dump_json, progress_bar
 
 
 def register(sub) -> None:
@@ -17,7 +17,7 @@ def register(sub) -> None:
     p.add_argument("study", metavar="STUDY.toml")
     p.add_argument("-o", "--output", metavar="FILE.html", help="report file (default: STUDY name + .html)")
     p.add_argument("--methods", metavar="M1,M2", help="comma-separated estimators (default: the study's, analytic, mc)")
-    p.add_argument("--samples", type=int, metavar="N", help="exactly N samples for the sampling methods")
+    p.add_argument("--samples", type=int, metavar="N", help=SAMPLES_HELP)
     p.add_argument("--seed", type=int, metavar="S", help="random seed (sampling methods and pose clouds)")
     p.add_argument("--target", metavar="NAME", help="only this target")
     p.add_argument("--cloud-samples", type=int, default=4000, metavar="N",
@@ -38,9 +38,11 @@ def register(sub) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from kinrel.cli._common import check_samples
     from kinrel.report import measured_deviations, write_report
     from kinrel.study.files import load_study
 
+    check_samples(args)
     if args.samples is not None and args.samples <= 0:
         raise KinrelError(f"--samples: expected a positive integer, got {args.samples}")
     if args.cloud_samples < 0:
@@ -62,6 +64,11 @@ def run(args) -> int:
             raise KinrelError(f"--measured: expected TARGET=FILE, got {item!r}")
         measured[name] = measured_deviations(study, name, path, columns=args.measured_columns)
     out = args.output or str(Path(args.study).with_suffix(".html").name)
+    from kinrel.cli._common import check_output_file, study_inputs
+
+    inputs = study_inputs(args.study, study) + [args.failure_log, args.accuracy_checks]
+    inputs += [item.partition("=")[2] for item in args.measured]
+    check_output_file(out, inputs, name="--output")
     with progress_bar(enabled=True) as bar:
         summary = write_report(
             study, out, methods=methods, samples=args.samples, seed=args.seed, target=args.target,

@@ -9,7 +9,7 @@ import numpy as np
 
 from kinrel._core.validation import KinrelError
 from kinrel.cli._common import dump_json, progress_bar
-from kinrel.cli.map import add_scale_out, check_common, execution_options, out_paths
+from kinrel.cli.map import add_scale_out, check_common, check_out, execution_options, out_paths, write_outputs
 
 _KEYS = {"waypoints", "targets", "interpolation", "points", "max_step", "r_min", "method", "ci_half_width", "seed",
          "draws", "per_move", "start_branch", "operation", "chunk_size", "free_axis"}
@@ -47,6 +47,10 @@ def _waypoints(study, cfg):
     if "waypoints" in cfg and "targets" in cfg:
         raise KinrelError("trajectory: give either waypoints or targets, not both")
     if "targets" in cfg:
+        names = cfg["targets"]
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+            raise KinrelError(f"trajectory.targets: expected a list of target names, e.g. [\"compact\", \"medium\"], "
+                              f"got {type(names).__name__} {str(names)[:60]!r}")
         return np.array([study.target(n).pose if study.target(n).pose is not None else fk(study.model, study.target(n).q)
                          for n in cfg["targets"]])
     wps = cfg.get("waypoints")
@@ -80,6 +84,9 @@ def run(args) -> int:
     files = [f for f in files if f.suffix.lower() == ".csv"]
     execution = execution_options(args, chunks)
     study = load_study(args.study)
+    from kinrel.cli._common import study_inputs
+
+    check_out(args.out, files, chunks, study_inputs(args.study, study))
     if "trajectory" not in study.raw:
         raise KinrelError("trajectory: the study has no [trajectory] section (see docs/maps.md)")
     from kinrel.study.maps import study_section
@@ -92,7 +99,12 @@ def run(args) -> int:
     interp = args.interpolation or cfg.get("interpolation", "linear")
     pts = args.points or cfg.get("points")
     poses = make_path(W, interpolation=interp, points=pts if interp != "none" else None)
-    max_step = math.radians(args.max_step_deg) if args.max_step_deg else float(cfg.get("max_step", math.radians(20)))
+    if args.max_step_deg is not None and not 0 < args.max_step_deg <= 360:
+        raise KinrelError(f"--max-step-deg: expected a number in (0, 360], got {args.max_step_deg:g}")
+    max_step = math.radians(args.max_step_deg) if args.max_step_deg is not None else cfg.get("max_step", math.radians(20))
+    if isinstance(max_step, bool) or not isinstance(max_step, (int, float)) or not 0 < max_step <= 2 * math.pi:
+        raise KinrelError(f"trajectory.max_step_deg: expected a number in (0, 360], got {cfg.get('max_step')!r}")
+    max_step = float(max_step)
     if execution.chunk_size is None and cfg.get("chunk_size") is not None:
         execution = dataclasses.replace(execution, chunk_size=cfg["chunk_size"])
     try:
@@ -111,9 +123,7 @@ def run(args) -> int:
     except RunInterrupted as exc:
         sys.stderr.write(f"kinrel: {exc}\n")
         return 3
-    for f in files:
-        f.parent.mkdir(parents=True, exist_ok=True)
-        res.to_csv(f)
+    write_outputs(files, res.to_csv)
     summ = res.summary()
     summ["files"] = [str(f) for f in files]
     if args.json:

@@ -176,15 +176,44 @@ def _vec3(value: ArrayLike | None, name: str, default: float = 0.0) -> np.ndarra
     return v.copy()
 
 
+#: a rotation matrix typed with fewer digits is accepted up to this error of R^T R - I (and re-orthonormalised)
+ROTATION_TOL = 1e-6
+
+
 def _rotation(value: ArrayLike | None, name: str) -> np.ndarray:
     if value is None:
         return np.eye(3)
     R = as_float_array(value, name)
     if R.shape != (3, 3):
-        raise KinrelError(f"{name}: expected a (3, 3) rotation matrix, got shape {R.shape}")
-    if not bool(is_rotation(R, 1e-8)):
-        raise KinrelError(f"{name}: expected an orthonormal matrix with determinant +1")
-    return R.copy()
+        raise KinrelError(f"{name}: expected a (3, 3) rotation matrix, got shape {R.shape}; in a study file the angles "
+                          f"{name}_wpr_deg = [W, P, R], {name}_zyx_deg = [Z, Y, X] or a rotation vector {name}_vector_deg "
+                          "work too")
+    if bool(is_rotation(R, 1e-12)):
+        return R.copy()
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    det = float(np.linalg.det(R))
+    if err > ROTATION_TOL or det <= 0:
+        raise KinrelError(f"{name}: expected an orthonormal matrix with determinant +1 (to {ROTATION_TOL:g}), got "
+                          f"max |R^T R - I| = {err:.2g} and det = {det:.6g}; give the angles instead "
+                          f"({name}_wpr_deg = [W, P, R] or {name}_zyx_deg in a study file)")
+    U, _, Vt = np.linalg.svd(R)  # the nearest rotation (polar factor)
+    return U @ Vt
+
+
+#: the angle forms of a rotation field: key suffix -> (what it holds, matrix builder)
+ROTATION_FORMS = {"wpr": "W, P, R angles (Rz(R) Ry(P) Rx(W))", "zyx": "Z, Y, X Euler angles (Rz Ry Rx)",
+                  "vector": "a rotation vector (axis times angle)"}
+
+
+def rotation_from(form: str, value: ArrayLike, name: str) -> np.ndarray:
+    """The rotation matrix of ``value`` (rad) in one of :data:`ROTATION_FORMS`: ``"wpr"``, ``"zyx"`` or ``"vector"``."""
+    from kinrel.geometry.rotations import wpr_to_matrix, zyx_to_matrix
+
+    check_choice(form, f"{name} form", ROTATION_FORMS)
+    v = as_float_array(value, f"{name}_{form}")
+    if v.shape != (3,):
+        raise KinrelError(f"{name}_{form}: expected 3 values ({ROTATION_FORMS[form]}), got shape {v.shape}")
+    return {"wpr": wpr_to_matrix, "zyx": zyx_to_matrix, "vector": rotvec_to_matrix}[form](v)
 
 
 def _radius(value: Any, name: str, *, allow_inf: bool = False) -> float:

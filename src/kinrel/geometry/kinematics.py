@@ -38,7 +38,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from kinrel._core.validation import check_choice
+from kinrel._core.validation import KinrelError, check_choice, check_positive
 from kinrel.geometry.fanuc import fanuc_structure
 from kinrel.geometry.kernels import all_finite as _all_finite
 from kinrel.geometry.kernels import fk_parallel as _fk_parallel
@@ -156,8 +156,15 @@ _FRAMES = {"world": False, "tool": True}
 _CHECK_LIMITS = {"raise": True, "warn": True, "ignore": False}
 
 
+def _check_model(model) -> None:
+    if not isinstance(model, RobotModel):
+        raise KinrelError(f"model: expected a RobotModel (e.g. kinrel.get_robot('fanuc_lrmate200id7l')), "
+                          f"got {type(model).__name__}")
+
+
 def _mechanical(model: RobotModel, q: ArrayLike, limits: Limits) -> np.ndarray:
     """Validate user joint angles (..., n) against the limits policy; return them mechanical."""
+    _check_model(model)
     return model.to_mechanical(model.check_joints(q, limits=limits))
 
 
@@ -170,8 +177,9 @@ def _small(model: RobotModel, q: ArrayLike, limits: Limits) -> tuple[np.ndarray,
     not finite numbers), which takes the general path, where :meth:`RobotModel.check_joints`
     validates and reports.
     """
+    _check_model(model)
     check = _CHECK_LIMITS.get(limits) if isinstance(limits, str) else None
-    if check is None:
+    if check is None or np.iscomplexobj(q):
         return None
     try:
         qa = np.asarray(q, dtype=np.float64)
@@ -273,7 +281,7 @@ def condition_number(model: RobotModel, q: ArrayLike, *, length: float | None = 
     rows = check_choice(part, "part", _PARTS)
     J = jacobian(model, q)
     if part == "full":
-        L = _reach(model) if length is None else float(length)
+        L = _reach(model) if length is None else check_positive(length, "length")
         J = J.copy()
         J[..., :3, :] /= L
     J = J[..., rows, :]

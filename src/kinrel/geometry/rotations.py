@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from kinrel._core.validation import as_float_array
+from kinrel._core.validation import KinrelError, as_float_array
 
 __all__ = [
     "rotx",
@@ -200,9 +200,12 @@ def is_rotation(R: ArrayLike, tol: float = 1e-9) -> np.ndarray:
 
 def make_transform(R: ArrayLike | None = None, p: ArrayLike | None = None) -> np.ndarray:
     """Homogeneous transform(s) (..., 4, 4) from rotation (..., 3, 3) and translation (..., 3)."""
-    R = np.eye(3) if R is None else np.asarray(R, dtype=np.float64)
-    p = np.zeros(3) if p is None else np.asarray(p, dtype=np.float64)
-    shape = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
+    R = np.eye(3) if R is None else as_float_array(R, "R", tail=(3, 3), finite=False)
+    p = np.zeros(3) if p is None else as_float_array(p, "p", tail=(3,), finite=False)
+    try:
+        shape = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
+    except ValueError:
+        raise KinrelError(f"R, p: batch shapes {R.shape[:-2]} and {p.shape[:-1]} do not broadcast") from None
     T = np.zeros(shape + (4, 4))
     T[..., :3, :3] = R
     T[..., :3, 3] = p

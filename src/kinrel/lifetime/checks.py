@@ -12,7 +12,6 @@ Fits assume no calibration inside the series.
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass
@@ -31,7 +30,7 @@ from kinrel._core.validation import (
     check_probability,
 )
 from kinrel.lifetime.degradation import CovarianceDegradation, ResetMode, weibull_phi
-from kinrel.lifetime.logs import read_csv_rows
+from kinrel.lifetime.logs import csv_cells, describe_header, read_csv_rows
 
 __all__ = [
     "RegressionFit",
@@ -438,11 +437,11 @@ def read_accuracy_checks(path, *, value_column: str = "trace_mm2", time_column: 
     idx = []
     for col in (time_column, value_column):
         if col.lower() not in header:
-            raise KinrelError(f"{where}: line {header_line}: expected a column {col!r}, got {', '.join(header)}")
+            raise KinrelError(f"{where}: line {header_line}: expected a column {col!r}, {describe_header(header)}")
         idx.append(header.index(col.lower()))
     t, y, bad = [], [], []
     for lineno, text in rows:
-        cells = next(csv.reader([text]))
+        cells = csv_cells(text, lineno, where)
         try:
             t.append(float(cells[idx[0]]))
             y.append(float(cells[idx[1]]))

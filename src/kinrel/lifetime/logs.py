@@ -22,6 +22,7 @@ import csv
 import datetime as _dt
 import math
 import os
+import re
 from dataclasses import dataclass
 from typing import Literal, Mapping
 
@@ -118,6 +119,14 @@ class FailureLog:
                     f"{where}: line {lines[i]}: hours: expected non-decreasing cumulative hours in a "
                     f"repairable log, got {hours[i]:g} after {hours[i - 1]:g} (line {lines[i - 1]}); "
                     f"{_LIVES_WAY_OUT}")
+            fh = hours[failure]
+            tie = np.nonzero(np.diff(fh) == 0)[0]
+            if tie.size:
+                fl = lines[failure]
+                raise KinrelError(
+                    f"{where}: line {fl[tie[0] + 1]}: hours: two failures at the same time {fh[tie[0]]:g} h "
+                    f"(also line {fl[tie[0]]}); a repairable log's failures happen one after another: give "
+                    "the hours more precisely, or one row if they are one event")
             cens = np.nonzero(~failure)[0]
             if cens.size and (cens.size > 1 or cens[0] != n - 1):
                 i = cens[0]
@@ -276,8 +285,25 @@ def read_csv_rows(name: str, where: str, items: str) -> tuple[int, list[str], li
     if not rows:
         raise KinrelError(f"{where}: expected a header row and {items}, got an empty file")
     header_line, header_text = rows[0]
-    header = [h.strip().lower() for h in next(csv.reader([header_text]))]
+    header = [h.strip().lower() for h in csv_cells(header_text, header_line, where)]
     return header_line, header, rows[1:]
+
+
+def describe_header(header: list[str]) -> str:
+    """The header's columns for a message, without echoing a file that is no CSV table (e.g. /etc/passwd)."""
+    if len(header) >= 2 and len(header) <= 40 and all(re.fullmatch(r"[\w .()/%\-]{0,40}", h) for h in header):
+        return f"got columns {', '.join(header)}"
+    return f"got a header of {len(header)} field(s) that is no CSV table header (is this the right file?)"
+
+
+def csv_cells(text: str, lineno: int, where: str) -> list[str]:
+    """The fields of one CSV line; a line the csv module cannot read (a field past its size limit, a NUL) is an error."""
+    if len(text) > 100_000:
+        raise KinrelError(f"{where}: line {lineno}: expected a CSV row, got a line of {len(text):,} characters")
+    try:
+        return next(csv.reader([text]))
+    except csv.Error as exc:
+        raise KinrelError(f"{where}: line {lineno}: not a CSV row ({exc})") from None
 
 
 def _parse_bool(text: str) -> bool | None:
@@ -341,11 +367,11 @@ def read_failure_log(
         elif fld in _REQUIRED or fld in mapping:
             raise KinrelError(
                 f"{where}: line {header_line}: expected a column {col!r} for {fld!r} in the header, "
-                f"got columns {', '.join(header)} (map names with columns={{'{fld}': NAME}} or "
+                f"{describe_header(header)} (map names with columns={{'{fld}': NAME}} or "
                 f"--column {fld}=NAME)")
     hours, failure, accuracy, dates, lines, problems = [], [], [], [], [], []
     for lineno, text in rows:
-        cells = next(csv.reader([text]))
+        cells = csv_cells(text, lineno, where)
         need = max(index.values()) + 1
         if len(cells) < need:
             problems.append(f"line {lineno}: expected at least {need} fields, got {len(cells)}")

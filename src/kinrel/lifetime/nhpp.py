@@ -280,7 +280,8 @@ def cramer_von_mises(failure_times, end_time=None, *, n_sim: int = 4000, seed: i
     failure_times : array_like, shape (n,) or FailureLog
     end_time : float, optional
     n_sim : int
-        Monte Carlo samples for the p-value.
+        Monte Carlo samples for the p-value (a long log gets fewer: at most 5e7 draws in all; the result's
+        ``n_sim`` is the number used).
     seed : int or numpy.random.Generator, optional
 
     Returns
@@ -299,11 +300,24 @@ def cramer_von_mises(failure_times, end_time=None, *, n_sim: int = 4000, seed: i
         return (m - 1) / (-np.log(zz)).sum(-1)
 
     stat = float(_cvm_stat(z, np.asarray(beta_bar(z))))
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed < 0:
+        raise KinrelError(f"seed: expected an integer >= 0 or None, got {seed}")
     rng = np.random.default_rng(seed)
-    zs = np.sort(rng.random((n_sim, m)), axis=1)  # beta = 1 without loss of generality
-    null = _cvm_stat(zs, beta_bar(zs))
-    p = (1 + np.count_nonzero(null >= stat)) / (n_sim + 1)
+    # bounded work and memory: at most _CVM_DRAWS uniform draws in all (n_sim shrinks for a long log; the
+    # result records the n_sim used), simulated in blocks of _CVM_BLOCK values (the same stream as one block)
+    n_sim = max(min(n_sim, _CVM_DRAWS // m), min(n_sim, 200))
+    exceed = 0
+    rows = max(1, _CVM_BLOCK // m)
+    for start in range(0, n_sim, rows):
+        zs = np.sort(rng.random((min(rows, n_sim - start), m)), axis=1)  # beta = 1 without loss of generality
+        exceed += int(np.count_nonzero(_cvm_stat(zs, beta_bar(zs)) >= stat))
+    p = (1 + exceed) / (n_sim + 1)
     return CramerVonMises(stat, float(p), m, n_sim)
+
+
+#: the Cramér–von Mises simulation: at most this many draws in all, this many values in memory at once
+_CVM_DRAWS = 50_000_000
+_CVM_BLOCK = 2_000_000
 
 
 @dataclass(frozen=True)

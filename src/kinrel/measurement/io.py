@@ -170,7 +170,14 @@ def _number(tok: str, label: str, no: int, fld: str, scale: float) -> float:
         raise KinrelError(f"{label}, line {no}, field {fld}: expected a number, got {tok!r}") from None
     if not math.isfinite(v):
         raise KinrelError(f"{label}, line {no}, field {fld}: expected a finite number, got {tok!r}")
+    if abs(v * scale) > _MAX_SI:
+        raise KinrelError(f"{label}, line {no}, field {fld}: expected a measured value (at most {_MAX_SI:g} m or rad "
+                          f"in magnitude), got {tok!r}; check the file's unit (--length-unit, --angle-unit)")
     return v * scale
+
+
+#: the largest magnitude a measured coordinate or angle may have in SI (1000 km): beyond it, squares overflow
+_MAX_SI = 1e6
 
 
 def _ident(tok: str, label: str, no: int, fld: str) -> str:

@@ -21,6 +21,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from kinrel import __version__
+from kinrel._core.files import atomic_write
 from kinrel._core.validation import KinrelError
 from kinrel.reliability import ReliabilityResult
 from kinrel.report.clouds import pose_cloud_views
@@ -492,7 +493,8 @@ def write_report(study, path, *, dpi: int = 110, **options) -> dict:
     p = Path(path)
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text, encoding="utf-8")
+        with atomic_write(p) as fh:  # a kill never leaves a partial report
+            fh.write(text)
     except OSError as exc:
         raise KinrelError(f"output: cannot write {str(p)!r} ({exc.strerror})") from None
     out = {"report": str(p)}

@@ -239,7 +239,10 @@ def _robot(raw, where="robot", base_dir: Path | None = None) -> RobotModel:
         if jc == "mechanical":
             model = model.with_joint_convention("mechanical")
         elif jc != model.joint_convention:
-            raise KinrelError(f"{where}.joint_convention: expected 'mechanical' or {model.joint_convention!r}, got {jc!r}")
+            choices = sorted({"mechanical", model.joint_convention})
+            want = " or ".join(repr(c) for c in choices)
+            raise KinrelError(f"{where}.joint_convention: expected {want} (this robot's convention"
+                              f"{'s' if len(choices) > 1 else ''}), got {jc!r}")
     return model
 
 
@@ -456,7 +459,26 @@ _DOMAIN_FIELD_KINDS = {
     "radius": "length", "height": "length", "center": "length", "semi_axes": "length", "half_widths": "length",
     "lower": "length", "upper": "length", "radius_max": "length",
     "delta": "angle", "max_tilt": "angle", "tilt_max": "angle", "max_angle": "angle",
+    **{f"{f}_{form}": "angle" for f in ("rotation", "axes_rotation") for form in ("wpr", "zyx", "vector")},
 }
+
+
+_ROTATION_FIELDS = ("rotation", "axes_rotation")
+
+
+def _rotation_angles(table: dict, where: str) -> dict:
+    """``rotation_wpr`` / ``_zyx`` / ``_vector`` (angles, SI after to_si) -> the ``rotation`` matrix a domain takes."""
+    from kinrel.domains.base import ROTATION_FORMS, rotation_from
+
+    out = dict(table)
+    for field in _ROTATION_FIELDS:
+        given = [f"{field}_{form}" for form in ROTATION_FORMS if f"{field}_{form}" in out]
+        if len(given) + (field in out) > 1:
+            raise KinrelError(f"{where}: give the {field} once, got {', '.join(given + ([field] if field in out else []))}")
+        if given:
+            form = given[0].rsplit("_", 1)[1]
+            out[field] = rotation_from(form, out.pop(given[0]), f"{where}.{field}").tolist()
+    return out
 
 
 def _domain(raw: Mapping, where: str):
@@ -474,8 +496,9 @@ def _domain(raw: Mapping, where: str):
         if unit is not None and want is not None and UNITS[unit][0] != want:
             eg = "mm" if want == "length" else "deg"
             raise KinrelError(f"{where}.{key}: {base} is {'a' if want == 'length' else 'an'} {want}; "
-                              f"give it with a {want} unit, e.g. {base}_{eg}")
+                              f"give it with {'a' if want == 'length' else 'an'} {want} unit, e.g. {base}_{eg}")
     table = to_si(raw, where)
+    table = _rotation_angles(table, where)
 
     if "type" not in table:
         raise KinrelError(f"{where}: expected a table with a type (e.g. type = \"cylinder\")")

@@ -97,6 +97,12 @@ class Execution:
     max_chunks : int, optional
         Compute at most this many chunks in this call (>= 0), then stop with
         :class:`RunInterrupted` if chunks remain (a time-sliced run).
+    tls : mapping, optional
+        TLS settings for an existing scheduler (``scheduler="tls://host:port"``): ``ca_file``
+        (the cluster's certificate authority), ``cert`` and ``key`` (this client's PEM
+        certificate and key; ``key`` may be omitted when ``cert`` holds both). They become a
+        ``distributed.security.Security(require_encryption=True, ...)``. A scheduler runs what
+        it is sent and the client unpickles what it returns: use only clusters you trust.
     progress : callable, optional
         Called with ``{"fraction", "label", "chunks_done", "chunks"}`` after every chunk.
         It observes the run and changes nothing in it, like the scale-out options, so it
@@ -115,6 +121,7 @@ class Execution:
     resume: bool = False
     max_chunks: int | None = None
     progress: Callable[[dict], None] | None = None
+    tls: Mapping[str, str] | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "chunk_size", _count_or_none(self.chunk_size, "chunk_size", 1))
@@ -126,6 +133,11 @@ class Execution:
             addr = self.scheduler
             if not isinstance(addr, str) or ("://" not in addr and ":" not in addr):
                 raise KinrelError(f"scheduler: expected an address like tcp://127.0.0.1:8786, got {addr!r}")
+        if self.tls is not None:
+            object.__setattr__(self, "tls", _check_tls(self.tls, self.scheduler))
+        elif isinstance(self.scheduler, str) and self.scheduler.startswith("tls://"):
+            raise KinrelError("tls: a tls:// scheduler needs the TLS files (tls={'ca_file': ..., 'cert': ..., 'key': ...}; "
+                              "--tls-ca-file, --tls-cert, --tls-key)")
         if not isinstance(self.resume, (bool, np.bool_)):
             raise KinrelError(f"resume: expected True or False, got {self.resume!r}")
         object.__setattr__(self, "resume", bool(self.resume))
@@ -146,6 +158,28 @@ class Execution:
     def inside(self, name: str) -> "Execution":
         """These options with the output in the sub-directory ``out/name`` (unchanged without ``out``)."""
         return self if self.out is None else replace(self, out=str(Path(self.out) / name))
+
+
+_TLS_KEYS = ("ca_file", "cert", "key")
+
+
+def _check_tls(tls, scheduler) -> dict:
+    """The checked TLS settings: known keys, existing files, a tls:// scheduler."""
+    if not isinstance(tls, Mapping):
+        raise KinrelError(f"tls: expected a mapping with ca_file, cert and key, got {type(tls).__name__}")
+    unknown = sorted(set(tls) - set(_TLS_KEYS))
+    if unknown:
+        raise KinrelError(f"tls: unknown key(s) {', '.join(map(str, unknown))}; expected {', '.join(_TLS_KEYS)}")
+    out = {k: os.fspath(v) for k, v in tls.items() if v is not None}
+    for k in ("ca_file", "cert"):
+        if k not in out:
+            raise KinrelError(f"tls: expected {k} (a PEM file), got none")
+    for k, v in out.items():
+        if not os.path.isfile(v):
+            raise KinrelError(f"tls.{k}: expected an existing PEM file, got {v!r}")
+    if not isinstance(scheduler, str) or not scheduler.startswith("tls://"):
+        raise KinrelError(f"tls: only for a tls:// scheduler address, got {scheduler!r}")
+    return out
 
 
 def check_execution(execution) -> Execution:
@@ -232,23 +266,44 @@ def _write_chunk(out: Path, cid: int, arrays: Mapping[str, np.ndarray], meta: Ma
     os.replace(tmp, _chunk_path(out, cid))
 
 
-def _read_chunk(out: Path, cid: int) -> dict | None:
+def _read_chunk(out: Path, cid: int, spec_hash: str | None = None, size: int | None = None) -> tuple[dict | None, str]:
+    """(arrays, "") of a finished chunk that belongs to this run; (None, why) for a missing, damaged or foreign one."""
     p = _chunk_path(out, cid)
     if not p.exists():
-        return None
+        return None, ""
     try:
         with np.load(p, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files if k != "__meta__"}
-    except (OSError, ValueError, EOFError):
-        return None  # a damaged file (e.g. disk full) is recomputed
+            arrays = {k: z[k] for k in z.files if k != "__meta__"}
+            meta = json.loads(str(z["__meta__"])) if "__meta__" in z.files else {}
+    except (OSError, ValueError, EOFError, KeyError, TypeError) as exc:  # truncated, not an npz, bad zip member
+        return None, f"unreadable ({type(exc).__name__})"
+    if not isinstance(meta, dict):
+        return None, "no run identity"
+    if spec_hash is not None and meta.get("spec_hash") != spec_hash:
+        return None, "from another run (its identity differs: study, grid, method, seed or kinrel version)"
+    if size is not None:
+        bad = [k for k, v in arrays.items() if v.ndim == 0 or v.shape[0] != size]
+        if bad or not arrays:
+            return None, f"wrong shape (expected {size} items in every array)"
+    return arrays, ""
+
+
+def _consistent(results: list, loaded: list[int]) -> list[int]:
+    """Loaded chunks whose array names or trailing shapes differ from the first loaded one."""
+    if not loaded:
+        return []
+    ref = {k: v.shape[1:] + (v.dtype.kind,) for k, v in results[loaded[0]].items()}
+    return [cid for cid in loaded[1:] if {k: v.shape[1:] + (v.dtype.kind,) for k, v in results[cid].items()} != ref]
 
 
 def _prepare_out(out, spec, n_chunks, chunk_size, n_items, resume, label) -> tuple[Path, dict]:
+    from kinrel import __version__
+
     d = Path(out)
     man = d / "manifest.json"
-    h = _hash(spec)
+    h = _hash({**spec, "kinrel_version": __version__})
     record = {"format": FORMAT, "label": label, "spec_hash": h, "n_items": n_items, "chunk_size": chunk_size,
-              "n_chunks": n_chunks, "spec": spec}
+              "n_chunks": n_chunks, "kinrel_version": __version__, "spec": spec}
     if d.exists() and not d.is_dir():
         raise KinrelError(f"out: {str(d)!r} exists and is not a directory")
     if man.exists():
@@ -259,9 +314,9 @@ def _prepare_out(out, spec, n_chunks, chunk_size, n_items, resume, label) -> tup
         if not resume:
             raise KinrelError(f"out: {str(d)!r} already holds a run; pass resume (--resume) to continue it, "
                               "or choose another output directory")
-        if old.get("spec_hash") != h or old.get("n_chunks") != n_chunks:
+        if not isinstance(old, dict) or old.get("spec_hash") != h or old.get("n_chunks") != n_chunks:
             raise KinrelError(f"resume: the run in {str(d)!r} has a different specification (study, grid, method, "
-                              "seed or chunk size); start a new output directory")
+                              "seed, chunk size or kinrel version); start a new output directory")
         return d, old
     if d.exists() and any(d.glob("chunk_*.npz")):
         raise KinrelError(f"out: {str(d)!r} holds chunk files but no manifest; choose an empty directory")
@@ -301,8 +356,15 @@ def open_client(execution: Execution):
         raise KinrelError("distributed: dask[distributed] is not installed (pip install 'kinrel[distributed]')") from None
     if execution.scheduler is not None:
         addr = execution.scheduler
+        kwargs: dict[str, Any] = {}
+        if execution.tls is not None:
+            from distributed.security import Security
+
+            t = execution.tls
+            kwargs["security"] = Security(require_encryption=True, tls_ca_file=t["ca_file"], tls_client_cert=t["cert"],
+                                          tls_client_key=t.get("key"))
         try:
-            client = Client(addr, timeout=CONNECT_TIMEOUT)
+            client = Client(addr, timeout=CONNECT_TIMEOUT, **kwargs)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise KinrelError(f"scheduler: cannot connect to {addr!r} ({type(exc).__name__}: {exc})") from None
         return client, None, addr
@@ -360,13 +422,30 @@ def run_chunks(
     results: list = [None] * n_chunks
     loaded: list[int] = []
     outdir = None
+    spec_hash = None
     if out is not None:
-        outdir, _ = _prepare_out(out, dict(spec), n_chunks, chunk_size, int(n_items), execution.resume, label)
+        outdir, record = _prepare_out(out, dict(spec), n_chunks, chunk_size, int(n_items), execution.resume, label)
+        spec_hash = record["spec_hash"]
+        damaged = []
         for cid in range(n_chunks):
-            r = _read_chunk(outdir, cid)
+            r, why = _read_chunk(outdir, cid, spec_hash, bounds[cid][1] - bounds[cid][0])
             if r is not None:
                 results[cid] = r
                 loaded.append(cid)
+            elif why:
+                damaged.append((cid, why))
+        for cid in _consistent(results, loaded):
+            results[cid] = None
+            loaded.remove(cid)
+            damaged.append((cid, "arrays unlike the other chunks'"))
+        if damaged:
+            import warnings
+
+            from kinrel._core.validation import KinrelWarning
+
+            text = "; ".join(f"{_chunk_path(outdir, c).name}: {why}" for c, why in sorted(damaged)[:5])
+            warnings.warn(f"resume: {len(damaged)} chunk file(s) in {str(outdir)!r} not used and computed again "
+                          f"({text}{' ...' if len(damaged) > 5 else ''})", KinrelWarning, stacklevel=2)
     pending = [cid for cid in range(n_chunks) if results[cid] is None]
     todo = pending if execution.max_chunks is None else pending[: execution.max_chunks]
     computed: list[int] = []
@@ -376,7 +455,7 @@ def run_chunks(
         results[cid] = res
         computed.append(cid)
         if outdir is not None:
-            _write_chunk(outdir, cid, res, {"chunk": cid, "bounds": bounds[cid], "seconds": secs,
+            _write_chunk(outdir, cid, res, {"chunk": cid, "bounds": bounds[cid], "seconds": secs, "spec_hash": spec_hash,
                                             "pid": os.getpid(), "time": time.time()})
         done[0] += 1
         if progress is not None:

@@ -47,6 +47,7 @@ from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
+from kinrel._core.files import atomic_write
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.kinematics import fk
@@ -256,7 +257,7 @@ class ReliabilityMap:
         so ``pandas.read_csv(path, comment="#")`` reads the table; line 2 is the header.
         """
         n0, n1 = self.shape
-        with open(path, "w", newline="", encoding="utf-8") as fh:
+        with atomic_write(path, newline="") as fh:
             w = csv.writer(fh)
             write_comment(fh, "kinrel reliability map", {"kind": self.kind, "method": self.method,
                                                          "metadata": jsonable(dict(self.metadata))})
@@ -284,7 +285,8 @@ class ReliabilityMap:
         arrays = {k: getattr(self, k) for k in self.ARRAYS + (("angle",) if self.angle is not None else ())}
         header = {"kind": self.kind, "axis_names": list(self.axis_names), "branch_labels": list(self.branch_labels),
                   "method": self.method, "metadata": jsonable(dict(self.metadata))}
-        np.savez_compressed(path, axis0=self.axes[0], axis1=self.axes[1], header=np.array(json.dumps(header)), **arrays)
+        with atomic_write(path, "wb") as fh:
+            np.savez_compressed(fh, axis0=self.axes[0], axis1=self.axes[1], header=np.array(json.dumps(header)), **arrays)
 
     @classmethod
     def from_npz(cls, path) -> "ReliabilityMap":
@@ -421,6 +423,21 @@ def _run(job: MapJob, execution: Execution, *, spec_extra, axis_names, labels) -
     return _assemble(job, list(run.results), job.method, meta, axis_names, labels)
 
 
+#: the largest map: its arrays take about 400 bytes a cell (20 GB here), beyond it a run cannot finish
+MAX_CELLS = 50_000_000
+
+
+def check_cells(sizes) -> None:
+    """Refuse a grid of more than :data:`MAX_CELLS` cells (it would exhaust memory or never finish)."""
+    try:
+        n = int(sizes[0]) * int(sizes[1])
+    except (TypeError, ValueError, IndexError):
+        return  # the per-axis checks name the bad size
+    if n > MAX_CELLS:
+        raise KinrelError(f"size: {int(sizes[0]):,} x {int(sizes[1]):,} = {n:,} cells is more than a map can hold "
+                          f"(at most {MAX_CELLS:,}); use a coarser grid or split the ranges into several maps")
+
+
 def _grid_axis(rng, size, name) -> np.ndarray:
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or int(size) <= 0:
         raise KinrelError(f"{name}: expected a grid size (integer >= 1), got {size!r}")
@@ -443,6 +460,7 @@ def _grid_axes(ranges, sizes, names) -> tuple[np.ndarray, np.ndarray]:
     ranges = list(ranges)
     if len(ranges) != 2:
         raise KinrelError(f"ranges: expected two (low, high) pairs, got {len(ranges)}")
+    check_cells(sizes)
     return _grid_axis(ranges[0], sizes[0], names[0]), _grid_axis(ranges[1], sizes[1], names[1])
 
 

@@ -31,6 +31,7 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 
+from kinrel._core.files import atomic_write
 from kinrel._core.jsonio import jsonable
 from kinrel._core.validation import KinrelError, check_choice, check_probability
 from kinrel.geometry.kinematics import parameter_jacobian
@@ -361,7 +362,7 @@ class TrajectoryResult:
         n = self.path.q.shape[1]
         rv = matrix_to_rotvec(self.poses[:, :3, :3])
         g = csv_float
-        with open(path, "w", newline="", encoding="utf-8") as fh:
+        with atomic_write(path, newline="") as fh:
             w = csv.writer(fh)
             write_comment(fh, "kinrel trajectory", jsonable({k: v for k, v in self.summary().items() if k != "metadata"}))
             w.writerow(self.csv_columns(n))
