@@ -73,8 +73,16 @@ def _warning_line(w) -> str | None:
     return _bounded(str(w.message))
 
 
+_POSITIONAL = {"study", "robot", "log", "files", "data", "pose", "joints", "file"}
+
+
 def _check_args(args) -> None:
     """Options every command shares the meaning of (checked once here)."""
+    for dest, value in vars(args).items():
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and "\x00" in v:  # no file name or value holds a NUL (os calls refuse it)
+                raise KinrelError(f"{'--' + dest.replace('_', '-') if dest not in _POSITIONAL else dest}: "
+                                  "expected text without NUL characters")
     seed = getattr(args, "seed", None)
     if seed is not None and not isinstance(seed, bool) and isinstance(seed, int) and seed < 0:
         raise KinrelError(f"--seed: expected an integer >= 0, got {seed}")

@@ -188,6 +188,7 @@ def study_inputs(path, study=None) -> list:
     """The files a command reads for a study: the study file and every existing file its values name
     (``urdf``, ``accuracy_checks``, ...; relative to the study's folder), none of which an output may replace."""
     import os
+    from collections.abc import Mapping
 
     out = [path]
     if study is None:
@@ -197,7 +198,7 @@ def study_inputs(path, study=None) -> list:
     def walk(v, depth=0):
         if depth > 20:
             return
-        if isinstance(v, dict):
+        if isinstance(v, Mapping):
             for x in v.values():
                 walk(x, depth + 1)
         elif isinstance(v, (list, tuple)):

@@ -471,13 +471,13 @@ def _rotation_angles(table: dict, where: str) -> dict:
     from kinrel.domains.base import ROTATION_FORMS, rotation_from
 
     out = dict(table)
-    for field in _ROTATION_FIELDS:
-        given = [f"{field}_{form}" for form in ROTATION_FORMS if f"{field}_{form}" in out]
-        if len(given) + (field in out) > 1:
-            raise KinrelError(f"{where}: give the {field} once, got {', '.join(given + ([field] if field in out else []))}")
+    for key in _ROTATION_FIELDS:
+        given = [f"{key}_{form}" for form in ROTATION_FORMS if f"{key}_{form}" in out]
+        if len(given) + (key in out) > 1:
+            raise KinrelError(f"{where}: give the {key} once, got {', '.join(given + ([key] if key in out else []))}")
         if given:
             form = given[0].rsplit("_", 1)[1]
-            out[field] = rotation_from(form, out.pop(given[0]), f"{where}.{field}").tolist()
+            out[key] = rotation_from(form, out.pop(given[0]), f"{where}.{key}").tolist()
     return out
 
 

@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 import time
+import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -262,11 +263,13 @@ def _chunk_path(out: Path, cid: int) -> Path:
 
 def _write_chunk(out: Path, cid: int, arrays: Mapping[str, np.ndarray], meta: Mapping) -> None:
     tmp = out / f".chunk_{cid:06d}.{os.getpid()}.tmp.npz"
-    np.savez(tmp, __meta__=np.array(json.dumps(meta, default=_json_default)), **{k: np.asarray(v) for k, v in arrays.items()})
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
+    meta = {**meta, "shapes": {k: list(v.shape) for k, v in arrays.items()}}
+    np.savez(tmp, __meta__=np.array(json.dumps(meta, default=_json_default)), **arrays)
     os.replace(tmp, _chunk_path(out, cid))
 
 
-def _read_chunk(out: Path, cid: int, spec_hash: str | None = None, size: int | None = None) -> tuple[dict | None, str]:
+def _read_chunk(out: Path, cid: int, spec_hash: str | None = None) -> tuple[dict | None, str]:
     """(arrays, "") of a finished chunk that belongs to this run; (None, why) for a missing, damaged or foreign one."""
     p = _chunk_path(out, cid)
     if not p.exists():
@@ -275,16 +278,15 @@ def _read_chunk(out: Path, cid: int, spec_hash: str | None = None, size: int | N
         with np.load(p, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files if k != "__meta__"}
             meta = json.loads(str(z["__meta__"])) if "__meta__" in z.files else {}
-    except (OSError, ValueError, EOFError, KeyError, TypeError) as exc:  # truncated, not an npz, bad zip member
+    except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile) as exc:  # truncated, not an npz
         return None, f"unreadable ({type(exc).__name__})"
     if not isinstance(meta, dict):
         return None, "no run identity"
     if spec_hash is not None and meta.get("spec_hash") != spec_hash:
         return None, "from another run (its identity differs: study, grid, method, seed or kinrel version)"
-    if size is not None:
-        bad = [k for k, v in arrays.items() if v.ndim == 0 or v.shape[0] != size]
-        if bad or not arrays:
-            return None, f"wrong shape (expected {size} items in every array)"
+    shapes = meta.get("shapes")
+    if not arrays or not isinstance(shapes, dict) or {k: list(v.shape) for k, v in arrays.items()} != shapes:
+        return None, "wrong shape (its arrays differ from those the chunk recorded when written)"
     return arrays, ""
 
 
@@ -428,7 +430,7 @@ def run_chunks(
         spec_hash = record["spec_hash"]
         damaged = []
         for cid in range(n_chunks):
-            r, why = _read_chunk(outdir, cid, spec_hash, bounds[cid][1] - bounds[cid][0])
+            r, why = _read_chunk(outdir, cid, spec_hash)
             if r is not None:
                 results[cid] = r
                 loaded.append(cid)

@@ -198,15 +198,36 @@ def _replicated(problem: Problem, method: str, o: Options, make_gen, ss: np.rand
     r, lo, hi, n, vals = estimate()
     seq.record(n, r, lo, hi)
     prev_r = None
+    confirmed = False
     while o.samples is None:
-        if seq.met(r, lo, hi, prev_r) or seq.out_of_budget(n):
+        if seq.out_of_budget(n):
             break
+        if seq.met(r, lo, hi, prev_r):
+            if confirmed or n + sizes[0] * R > o.max_samples:
+                break
+            # the first time the target is met, R fresh randomisations of the same size join the estimate
+            # before it may stop: the stop no longer rests only on replicates whose spread decided it
+            # (stopping on the pilot's own spread under-covered: 92.6 % at a 95 % target)
+            confirmed = True
+            prev_r = r
+            base = len(gens)
+            for child in ss.spawn(R):
+                gens.append(make_gen(child))
+                counts.append(0)
+                pos.append(0)
+                ori.append(0)
+                sizes.append(0)
+            for i in range(base, len(gens)):
+                run(i, sizes[0])
+            r, lo, hi, n, vals = estimate()
+            seq.record(n, r, lo, hi)
+            continue
         prev_r = r
         if grow == "double":
             add = sizes[0]
-            if n + add * R > o.max_samples:
+            if n + add * len(gens) > o.max_samples:
                 break
-            for i in range(R):
+            for i in range(len(gens)):
                 run(i, add)
         else:
             shrink = (0.5 * (hi - lo)) / max(seq.target_half_width(r) or 1e-300, 1e-300)  # current / target half-width
@@ -255,7 +276,9 @@ def qmc(problem: Problem, *, samples: int | None = None, ci_half_width: float | 
     problem : Problem
     {sampling_options}
     replicates : int
-        Independent scramblings (>= 2; 16).
+        Independent scramblings (>= 2; 16). With a stopping target, the first time it is met
+        as many fresh scramblings join before the run may stop (so the interval does not rest
+        only on the replicates whose spread decided the stop).
     points : int
         Initial points per replicate, a power of 2 (1024); each round doubles them. With
         ``samples``, the points per replicate are ``samples / replicates`` rounded down to
@@ -307,7 +330,8 @@ def lhs(problem: Problem, *, samples: int | None = None, ci_half_width: float | 
     problem : Problem
     {sampling_options}
     replicates : int
-        Initial replicates (>= 2; 16); each round adds replicates (bounded memory).
+        Initial replicates (>= 2; 16); each round adds replicates (bounded memory); the first
+        time a stopping target is met, as many fresh ones join before the run may stop.
     points : int
         Points per replicate (>= 2; 8192); with ``samples``, ``samples / replicates``.
 
