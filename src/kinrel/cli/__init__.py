@@ -12,7 +12,7 @@ import re
 import sys
 import warnings
 
-from kinrel._core.validation import KinrelError
+from kinrel._core.validation import KinrelError, KinrelWarning
 
 # Sub-command modules, in the order they appear in ``kinrel --help``.
 _COMMANDS = (
@@ -68,7 +68,7 @@ def _warning_line(w) -> str | None:
     """What a user sees of a warning raised during a command (None: not for users)."""
     if issubclass(w.category, ResourceWarning):
         return None  # an unclosed file is a bug of kinrel's, not something a user can act on
-    if issubclass(w.category, RuntimeWarning) and "numpy" in str(w.filename).replace("\\", "/"):
+    if issubclass(w.category, RuntimeWarning) and not issubclass(w.category, KinrelWarning):  # numpy's float traps
         return f"numerical trouble in the computation ({w.message}); some values may be inf or NaN"
     return _bounded(str(w.message))
 

@@ -247,9 +247,10 @@ def check_output_dir(path, inputs, name: str = "--out"):
 #: the most samples a command line run takes: 10^10 draws are hours of work for the sampling estimators
 MAX_CLI_SAMPLES = 10**10
 
-SAMPLES_HELP = ("N samples, no stopping rule (mc, qmc, lhs, cv: exactly N draws, qmc/lhs rounded to whole "
-                "randomisations; is: N draws around the design point after its search; subset: N per level, "
-                "the levels as needed)")
+SAMPLES_HELP = ("a fixed budget, no stopping rule. mc, cv: exactly N draws; qmc: 16 scramblings of N/16 points "
+                "rounded down to a power of 2; lhs: 16 replicates of N/16; is: N directions (each evaluated on a "
+                "radial grid, so more model calls); subset: N/level_samples independent runs (at least one) of "
+                "4000 samples per level, the levels as needed. The JSON's samples field says what was used")
 
 
 def check_samples(args) -> None:

@@ -13,7 +13,7 @@ from typing import Mapping
 
 import numpy as np
 
-from kinrel._core.units import to_si
+from kinrel._core.units import UNITS, split_unit, to_si
 from kinrel._core.validation import KinrelError
 from kinrel.geometry.rotations import wpr_to_matrix
 from kinrel.workspace import Execution, ReliabilityMap, joint_map, plane_map
@@ -24,11 +24,31 @@ MAP_KEYS = frozenset({"type", "joints", "range", "plane_range", "size", "referen
                       "method", "ci_half_width", "seed", "r_min", "chunk_size", "free_axis", "angles"})
 
 
+#: the quantity of the dimensioned fields of [map] and [trajectory]: a length given in degrees (or an angle
+#: in millimetres) is refused, not converted with the wrong factor ("range" of a joint map: see _check_kinds)
+_SECTION_KINDS = {"plane_range": "length", "origin": "length", "wpr": "angle", "max_step": "angle",
+                  "range": "angle"}
+
+
+def _check_kinds(study, name: str, raw: Mapping) -> None:
+    prismatic = bool(np.any(getattr(study.model, "prismatic", False)))
+    for key in raw:
+        base, unit = split_unit(key)
+        want = _SECTION_KINDS.get(base)
+        if unit is None or want is None or (base == "range" and prismatic):
+            continue
+        if UNITS[unit][0] != want:
+            eg = "mm" if want == "length" else "deg"
+            raise KinrelError(f"{name}.{key}: {base} is {'a' if want == 'length' else 'an'} {want}; give it with "
+                              f"{'a' if want == 'length' else 'an'} {want} unit, e.g. {base}_{eg}")
+
+
 def study_section(study, name: str) -> dict:
     """A study's ``[name]`` table in SI (unit suffixes converted), ``{}`` when absent."""
     raw = study.raw.get(name, {})
     if not isinstance(raw, Mapping):
         raise KinrelError(f"{name}: expected a table")
+    _check_kinds(study, name, raw)
     return to_si(raw, name)
 
 
