@@ -48,6 +48,13 @@ def check_output_path(path, *, inputs: Iterable = (), name: str = "output") -> P
     p = Path(path)
     if str(p) == "" or p.name in ("", ".", ".."):
         raise KinrelError(f"{name}: expected a file path, got {str(path)!r}")
+    try:
+        return _check_output_path(p, inputs, name)
+    except OSError as exc:  # a name too long, a path through a file the user may not enter, ...
+        raise KinrelError(f"{name}: cannot write {str(p)[:120]!r} ({exc.strerror or exc})") from None
+
+
+def _check_output_path(p: Path, inputs: Iterable, name: str) -> Path:
     target = p.resolve()
     for src in inputs:
         if src is None or str(src) == "-":

@@ -227,7 +227,15 @@ def check_output_dir(path, inputs, name: str = "--out"):
     """An output directory: an existing directory, or a new one whose parent exists; never an input file."""
     from pathlib import Path
 
-    p = Path(path)
+    try:
+        return _check_output_dir(Path(path), inputs, name)
+    except OSError as exc:
+        raise KinrelError(f"{name}: cannot write {str(path)[:120]!r} ({exc.strerror or exc})") from None
+
+
+def _check_output_dir(p, inputs, name: str):
+    from pathlib import Path
+
     for src in inputs:
         if src and str(src) != "-" and Path(src).resolve() == p.resolve():
             raise KinrelError(f"{name}: {str(p)!r} is an input of this command; choose another output")

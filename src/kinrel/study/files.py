@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from kinrel._core.units import UNITS, scale, split_unit, to_si
-from kinrel._core.validation import KinrelError
+from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.model import RobotModel
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import make_transform, wpr_to_matrix
@@ -326,6 +326,8 @@ def _errors(model: RobotModel, raw: Mapping, where="errors") -> ErrorModel:
                 )
             _param_unit_check(n, unit, f"{where}.{key}")
             val = scale(v, UNITS[unit][1], f"{where}.{key}.{n}")
+            if not isinstance(val, (int, float)):
+                raise KinrelError(f"{where}.{key}.{n}: expected one number, got {type(v).__name__} {str(v)[:40]}")
             if base == "sigma":
                 if val < 0:
                     raise KinrelError(f"{where}.{key}.{n}: expected a sigma >= 0, got {v}")
@@ -390,7 +392,7 @@ def _joint_values(model: RobotModel, table: Mapping, name: str, where: str) -> n
     jv = _quantity(table, name, "angle", where)
     if not isinstance(jv, list):
         raise KinrelError(f"{where}.{name}: expected a list of {model.n} joint values, got one number")
-    q = np.array(jv, dtype=float)
+    q = as_float_array(jv, f"{where}.{name}")
     if model.prismatic.any() and q.shape == (model.n,):
         unit = next(u for k in table for b, u in [split_unit(k)] if b == name)
         if unit not in _PRISMATIC_UNIT:
