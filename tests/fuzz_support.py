@@ -159,7 +159,7 @@ def classify_subprocess(argv, workdir: Path, *, timeout: float = 60.0) -> Outcom
     workdir = Path(workdir)
     before = {p: _digest(p) for p in workdir.rglob("*") if p.is_file()}
     names = _listing(workdir)
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    env = dict(os.environ, PYTHONPATH=os.environ.get("KINREL_FUZZ_SRC", str(ROOT / "src")))
     try:
         cp = subprocess.run([sys.executable, "-m", "kinrel.cli", *map(str, argv)], cwd=workdir, env=env,
                             capture_output=True, text=True, timeout=timeout)
@@ -231,6 +231,13 @@ CASES = [
     ("units: height_deg", ["assess", "{s}"], _study(_edit(PLANAR, "radius_mm = 0.7", "radius_mm = 0.7\nheight_deg = 1"))),
     ("units: cone max_tilt_mm", ["assess", "{s}"],
      _study(PLANAR + '\n[tolerance.orientation]\ntype = "cone"\nmax_tilt_mm = 1\n')),
+    # found by the generated inputs (tests/test_fuzz_cli.py)
+    ("--samples of 400 digits", ["assess", "{P}", "--method", "mc", "--samples", "9" * 400], {}),
+    ("--out name too long", ["best", "{P}", "--out", "9" * 400], {}),
+    ("a NUL in a file argument", ["report", "{P}", "--accuracy-checks", "\x00", "--methods", "analytic"], {}),
+    ("a sigma given as a list", ["assess", "{s}"], _study(_edit(PLANAR, "a_1 = 0.2", "a_1 = [1]"))),
+    ("ragged joint list", ["assess", "{s}"], _study(_edit(PLANAR, "joints_deg = [40, 35]", "joints_deg = [[1, 2], [3]]"))),
+    ("trajectory --points 10^13", ["trajectory", "{T}", "--points", "9999999999999"], {}),
     ("map chunk_size = 0", ["map", "{s}"], _study(MAP + "chunk_size = 0\n")),
     ("map --chunk-size 0", ["map", "{M}", "--chunk-size", "0"], {}),
     ("compare --rel-tol negative", ["compare", "{P}", "{MEAS}", "--target", "A", "--noise-mm", "0.01", "--rel-tol", "-1"], {}),

@@ -73,6 +73,10 @@ def _warning_line(w) -> str | None:
     return _bounded(str(w.message))
 
 
+#: the largest counts a command line takes: beyond them a run cannot finish in a working day (or exhausts memory)
+_COUNT_CAPS = {"points": 1_000_000, "draws": 100_000_000, "cloud_samples": 1_000_000, "bootstrap": 100_000,
+               "starts": 100_000, "max_chunks": 10**9, "chunk_size": 10**9}
+
 _POSITIONAL = {"study", "robot", "log", "files", "data", "pose", "joints", "file"}
 
 
@@ -83,6 +87,11 @@ def _check_args(args) -> None:
             if isinstance(v, str) and "\x00" in v:  # no file name or value holds a NUL (os calls refuse it)
                 raise KinrelError(f"{'--' + dest.replace('_', '-') if dest not in _POSITIONAL else dest}: "
                                   "expected text without NUL characters")
+    for dest, cap in _COUNT_CAPS.items():
+        v = getattr(args, dest, None)
+        if isinstance(v, int) and not isinstance(v, bool) and v > cap:
+            raise KinrelError(f"--{dest.replace('_', '-')}: {v if v < 10**12 else f'about 10^{len(str(v)) - 1}'} is more "
+                              f"than a run can finish (at most {cap:,}); ask for less")
     seed = getattr(args, "seed", None)
     if seed is not None and not isinstance(seed, bool) and isinstance(seed, int) and seed < 0:
         raise KinrelError(f"--seed: expected an integer >= 0, got {seed}")

@@ -269,7 +269,7 @@ def check_samples(args) -> None:
     if n <= 0:
         raise KinrelError(f"--samples: expected a positive integer, got {n}")
     if n > MAX_CLI_SAMPLES:
-        raise KinrelError(f"--samples: {n:.3g} samples cannot finish (at most {MAX_CLI_SAMPLES:.0e}); use a stopping "
+        raise KinrelError(f"--samples: about 10^{len(str(n)) - 1} samples cannot finish (at most 10^10); use a stopping "
                           "target (--ci-half-width) or fewer samples")
     for flag in ("ci_half_width", "rel_ci"):
         if getattr(args, flag, None) is not None:
