@@ -64,12 +64,13 @@ def as_float_array(
     numpy.ndarray
         A float64 array (a copy only when needed).
     """
-    if np.iscomplexobj(value):  # numpy would drop the imaginary part with a warning
-        raise KinrelError(f"{name}: expected real numbers, got complex values")
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        complex_values = bool(np.iscomplexobj(value))  # numpy would drop the imaginary part with a warning
+        arr = None if complex_values else np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise KinrelError(f"{name}: expected numbers, got {_describe(value)}") from None
+    if arr is None:
+        raise KinrelError(f"{name}: expected real numbers, got complex values")
     if arr.ndim < max(ndim_min, len(tail)):
         raise KinrelError(
             f"{name}: expected an array with at least {max(ndim_min, len(tail))} dimension(s)"
