@@ -20,6 +20,7 @@ _COMMANDS = (
     "fk",
     "ik",
     "assess",
+    "sensitivity",
     "map",
     "best",
     "trajectory",
