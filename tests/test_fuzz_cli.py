@@ -56,9 +56,14 @@ def test_issue_case_is_a_clear_error(cid, argv, files, tmp_path):
     assert "root:x:0" not in o.err  # a file of the wrong format is not echoed (accuracy_checks = /etc/passwd)
 
 
-def test_every_command_is_in_the_table_or_the_strategies():
-    covered = {argv[0] for _, argv, _ in fz.CASES}
-    assert {c.replace("_", "-") for c in _COMMANDS} <= covered | set(COMMAND_ARGS)
+COMMANDS = sorted(c.replace("_", "-") for c in _COMMANDS)
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_on_a_missing_file(command, tmp_path):
+    """Each sub-command of ``_COMMANDS`` (new ones included) given a file that is not there."""
+    o = fz.classify([command, str(tmp_path / "missing.toml"), str(tmp_path / "missing.csv")], tmp_path, timeout=60)
+    assert o.kind == "clear", f"{command}: {o.kind} {o.detail}\n{o.err[-2000:]}"
 
 
 # ------------------------------------------------------------------------------ strategies
@@ -79,6 +84,7 @@ COMMAND_ARGS = {
     "fit-errors": ["{P}", "{MEAS}", "--target", "A", "--noise-mm", "0.01"],
     "calibrate": ["planar_2r", "{c}"],
     "report": ["{P}", "--methods", "analytic", "--cloud-samples", "0"],
+    "sensitivity": ["{P}", "--samples", "2000"],
 }
 
 
@@ -97,10 +103,10 @@ HOSTILE = st.sampled_from(["-1", "0", "nan", "inf", "-inf", "1e308", "-1e308", "
 
 @st.composite
 def hostile_argv(draw):
-    command = draw(st.sampled_from(sorted(COMMAND_ARGS)))
+    command = draw(st.sampled_from(COMMANDS))
     options = _options(command)
     picked = draw(st.lists(st.sampled_from(options), min_size=1, max_size=3, unique=True)) if options else []
-    argv = [command, *COMMAND_ARGS[command]]
+    argv = [command, *COMMAND_ARGS.get(command, ["{P}"])]  # a new command: its study as the positional
     for opt in picked:
         argv += [opt, draw(HOSTILE)]
     return argv
@@ -215,6 +221,7 @@ JSON_RUNS = [
     ["nhpp", "{LOG}", "--json"],
     ["compare", "{P}", "{MEAS}", "--target", "A", "--noise-mm", "0.01", "--json"],
     ["fit-errors", "{P}", "{MEAS}", "--target", "A", "--noise-mm", "0.01", "--json"],
+    ["sensitivity", "{P}", "--samples", "2000", "--json"],
 ]
 
 

@@ -75,7 +75,7 @@ def _warning_line(w) -> str | None:
 
 
 #: the largest counts a command line takes: beyond them a run cannot finish in a working day (or exhausts memory)
-_COUNT_CAPS = {"points": 1_000_000, "draws": 100_000_000, "cloud_samples": 1_000_000, "bootstrap": 100_000,
+_COUNT_CAPS = {"samples": 10**10, "points": 1_000_000, "draws": 100_000_000, "cloud_samples": 1_000_000, "bootstrap": 100_000,
                "starts": 100_000, "max_chunks": 10**9, "chunk_size": 10**9}
 
 _POSITIONAL = {"study", "robot", "log", "files", "data", "pose", "joints", "file"}
