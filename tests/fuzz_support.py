@@ -237,6 +237,8 @@ CASES = [
     ("a NUL in a file argument", ["report", "{P}", "--accuracy-checks", "\x00", "--methods", "analytic"], {}),
     ("a sigma given as a list", ["assess", "{s}"], _study(_edit(PLANAR, "a_1 = 0.2", "a_1 = [1]"))),
     ("ragged joint list", ["assess", "{s}"], _study(_edit(PLANAR, "joints_deg = [40, 35]", "joints_deg = [[1, 2], [3]]"))),
+    ("report with a binary failure log", ["report", "{P}", "--methods", "analytic", "--cloud-samples", "0",
+                                          "--failure-log", "{c}", "-o", "{D}/r.html"], {"c.csv": b"\x00\x84\xfe"}),
     ("trajectory --points 10^13", ["trajectory", "{T}", "--points", "9999999999999"], {}),
     ("sensitivity --samples 0", ["sensitivity", "{P}", "--samples", "0"], {}),
     ("sensitivity --seed -1", ["sensitivity", "{P}", "--seed", "-1"], {}),

@@ -309,7 +309,7 @@ def _label(path) -> str:
         with open(p, encoding="utf-8") as fh:
             head = "".join(fh.readline() for _ in range(3))
         synthetic |= "SYNTHETIC" in head.upper()
-    except OSError:
+    except (OSError, UnicodeDecodeError):  # not text: read_failure_log says so
         pass
     return p.name + (" (SYNTHETIC example data)" if synthetic else "")
 
