@@ -18,7 +18,7 @@ import numpy as np
 
 from kinrel._core.display import field_item, summary
 from kinrel._core.units import UNITS, scale, split_unit, to_si
-from kinrel._core.validation import KinrelError
+from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.model import RobotModel
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import make_transform, wpr_to_matrix
@@ -253,7 +253,10 @@ def _robot(raw, where="robot", base_dir: Path | None = None) -> RobotModel:
         if jc == "mechanical":
             model = model.with_joint_convention("mechanical")
         elif jc != model.joint_convention:
-            raise KinrelError(f"{where}.joint_convention: expected 'mechanical' or {model.joint_convention!r}, got {jc!r}")
+            choices = sorted({"mechanical", model.joint_convention})
+            want = " or ".join(repr(c) for c in choices)
+            raise KinrelError(f"{where}.joint_convention: expected {want} (this robot's convention"
+                              f"{'s' if len(choices) > 1 else ''}), got {jc!r}")
     return model
 
 
@@ -337,6 +340,8 @@ def _errors(model: RobotModel, raw: Mapping, where="errors") -> ErrorModel:
                 )
             _param_unit_check(n, unit, f"{where}.{key}")
             val = scale(v, UNITS[unit][1], f"{where}.{key}.{n}")
+            if not isinstance(val, (int, float)):
+                raise KinrelError(f"{where}.{key}.{n}: expected one number, got {type(v).__name__} {str(v)[:40]}")
             if base == "sigma":
                 if val < 0:
                     raise KinrelError(f"{where}.{key}.{n}: expected a sigma >= 0, got {v}")
@@ -406,7 +411,7 @@ def _joint_values(model: RobotModel, table: Mapping, name: str, where: str) -> n
     jv = _quantity(table, name, "angle", where)
     if not isinstance(jv, list):
         raise KinrelError(f"{where}.{name}: expected a list of {model.n} joint values, got one number")
-    q = np.array(jv, dtype=float)
+    q = as_float_array(jv, f"{where}.{name}")
     if model.prismatic.any() and q.shape == (model.n,):
         unit = next(u for k in table for b, u in [split_unit(k)] if b == name)
         if unit not in _PRISMATIC_UNIT:
@@ -475,7 +480,26 @@ _DOMAIN_FIELD_KINDS = {
     "radius": "length", "height": "length", "center": "length", "semi_axes": "length", "half_widths": "length",
     "lower": "length", "upper": "length", "radius_max": "length",
     "delta": "angle", "max_tilt": "angle", "tilt_max": "angle", "max_angle": "angle",
+    **{f"{f}_{form}": "angle" for f in ("rotation", "axes_rotation") for form in ("wpr", "zyx", "vector")},
 }
+
+
+_ROTATION_FIELDS = ("rotation", "axes_rotation")
+
+
+def _rotation_angles(table: dict, where: str) -> dict:
+    """``rotation_wpr`` / ``_zyx`` / ``_vector`` (angles, SI after to_si) -> the ``rotation`` matrix a domain takes."""
+    from kinrel.domains.base import ROTATION_FORMS, rotation_from
+
+    out = dict(table)
+    for key in _ROTATION_FIELDS:
+        given = [f"{key}_{form}" for form in ROTATION_FORMS if f"{key}_{form}" in out]
+        if len(given) + (key in out) > 1:
+            raise KinrelError(f"{where}: give the {key} once, got {', '.join(given + ([key] if key in out else []))}")
+        if given:
+            form = given[0].rsplit("_", 1)[1]
+            out[key] = rotation_from(form, out.pop(given[0]), f"{where}.{key}").tolist()
+    return out
 
 
 def _domain(raw: Mapping, where: str):
@@ -493,8 +517,9 @@ def _domain(raw: Mapping, where: str):
         if unit is not None and want is not None and UNITS[unit][0] != want:
             eg = "mm" if want == "length" else "deg"
             raise KinrelError(f"{where}.{key}: {base} is {'a' if want == 'length' else 'an'} {want}; "
-                              f"give it with a {want} unit, e.g. {base}_{eg}")
+                              f"give it with {'a' if want == 'length' else 'an'} {want} unit, e.g. {base}_{eg}")
     table = to_si(raw, where)
+    table = _rotation_angles(table, where)
 
     if "type" not in table:
         raise KinrelError(f"{where}: expected a table with a type (e.g. type = \"cylinder\")")
