@@ -80,12 +80,17 @@ async def _clients(url: str, n_clients: int, n_checks: int, n_robots: int):
                 h = (k * lanes + lane + 1) * 1.0
                 body = {"time": (t0 + dt.timedelta(hours=h)).isoformat(), "hours": h, "trace_mm2": 0.015 + 1e-7 * k}
                 s = time.perf_counter()
-                r = await client.post(f"/api/robots/{robot}/checks", json=body)
+                try:
+                    r = await client.post(f"/api/robots/{robot}/checks", json=body)
+                except httpx.HTTPError as exc:
+                    print(f"client {i}: post {k} failed after {len(lat)} answered posts in all, "
+                          f"{time.perf_counter() - t_start:.1f} s into the run: {type(exc).__name__}", file=sys.stderr)
+                    raise
                 lat.append(time.perf_counter() - s)
                 codes[r.status_code] = codes.get(r.status_code, 0) + 1
                 if r.status_code != 201:
                     print("unexpected", r.status_code, r.text[:200], file=sys.stderr)
-        s = time.perf_counter()
+        s = t_start = time.perf_counter()
         await asyncio.gather(*(one(i) for i in range(n_clients)))
         wall = time.perf_counter() - s
     expected = set()
@@ -118,9 +123,10 @@ def run(backend: str, n_clients: int, n_checks: int, n_robots: int) -> dict:
                                         "hours": k + 1, "trace_mm2": 0.015})
             direct = (time.perf_counter() - s) / n_ref
             port = _port()
-            env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "KINREL_FLEET_TOKEN": TOKEN}
+            env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "KINREL_FLEET_TOKEN": TOKEN, "PYTHONFAULTHANDLER": "1"}
+            log = open(pathlib.Path(folder) / "serve.log", "w+b")  # a file, not a pipe nobody drains
             proc = subprocess.Popen([sys.executable, "-m", "kinrel.cli", "serve", "--db", db, "--port", str(port)],
-                                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                                    env=env, stdout=log, stderr=log)
             url = f"http://127.0.0.1:{port}"
             import httpx
 
@@ -132,9 +138,14 @@ def run(backend: str, n_clients: int, n_checks: int, n_robots: int) -> dict:
                     time.sleep(0.2)
             try:
                 lat, codes, wall, expected = asyncio.run(_clients(url, n_clients, n_checks, n_robots))
+            except Exception:
+                log.seek(0)
+                print("server log (tail):", log.read()[-3000:].decode(errors="replace"), file=sys.stderr)
+                raise
             finally:
                 proc.send_signal(signal.SIGTERM)
                 proc.wait(timeout=30)
+                log.close()
             with eng.connect() as c:
                 ids = dict(c.execute(select(schema.robots.c.id, schema.robots.c.serial)).all())
                 rows = [(ids[r], h) for r, h in c.execute(select(schema.checks.c.robot_id, schema.checks.c.hours))
