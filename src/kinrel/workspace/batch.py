@@ -271,8 +271,10 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
     out["limiting"] = np.where(rp <= ro, 0, 1).astype(np.int8)
     out["position_sigma"] = d.position_sigma
     out["orientation_sigma"] = d.orientation_sigma
-    if validity:
-        out["first_order_shift"] = _first_order_shift(errors, domain, q, full.reliability)
+    if validity:  # second-order minus first-order R: the validity indicator's shift (the envelope layer)
+        from kinrel.reliability.analytic.secondorder import first_order_shift_batch
+
+        out["first_order_shift"] = first_order_shift_batch(errors, domain, q, full.reliability)
     out["position_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.position_cov)[..., -1], 0, None))
     out["orientation_sigma_max"] = np.sqrt(np.clip(np.linalg.eigvalsh(d.orientation_cov)[..., -1], 0, None))
     if singularities:
@@ -286,16 +288,10 @@ def evaluate_checked(errors: ErrorModel, domain, q: np.ndarray, *, singularities
     return out
 
 
-#: The (m,) float fields of :func:`evaluate_checked` (``parts=True``) and its dexterity fields.
+#: The (m,) float fields of :func:`evaluate_checked` (``parts=True``) and its dexterity fields
+#: (``first_order_shift`` joins them with ``validity``).
 FLOAT_FIELDS = ("reliability", "failure_probability", "analytic_error", "position_reliability",
-                "orientation_reliability", "position_sigma_max", "orientation_sigma_max", "first_order_shift")
-
-
-def _first_order_shift(errors: ErrorModel, domain, q: np.ndarray, r_first: np.ndarray) -> np.ndarray:
-    """Second-order minus first-order R per configuration (m,): the validity indicator's shift (the envelope layer)."""
-    from kinrel.reliability.analytic.secondorder import first_order_shift_batch
-
-    return first_order_shift_batch(errors, domain, q, r_first)
+                "orientation_reliability", "position_sigma_max", "orientation_sigma_max")
 
 
 SING_FIELDS = ("condition_number", "sigma_min", "elbow", "wrist", "shoulder")

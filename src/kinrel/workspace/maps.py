@@ -459,9 +459,8 @@ def map_chunk(job: MapJob, start: int, stop: int) -> dict:
     if job.keep_out is not None:
         out["excluded"] = blocked
     fl = np.full(m, np.nan)
-    for k in FLOAT_FIELDS + SING_FIELDS + ("half_width", "analytic"):
-        if k != "first_order_shift" or job.validity:
-            out[k] = fl.copy()
+    for k in FLOAT_FIELDS + SING_FIELDS + ("half_width", "analytic") + (("first_order_shift",) if job.validity else ()):
+        out[k] = fl.copy()
     out["position_sigma"] = np.full((m, 3), np.nan)
     out["orientation_sigma"] = np.full((m, 3), np.nan)
     out["limiting"] = np.full(m, -1, np.int8)
