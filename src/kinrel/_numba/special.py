@@ -81,6 +81,21 @@ def ndtri(p):
 
 
 # ----------------------------------------------------------------------------- laws
+@nb.njit(cache=True, inline="always")
+def _safeguarded_newton(x, f, fp, lo, hi, root_above):
+    """One step of a bracketed Newton search for a root of f: the bracket [lo, hi] shrunk to the
+    side of x the root lies on (``root_above``: above x), then the Newton step from x, or the
+    bisection of the bracket when that step is undefined or leaves it. Returns (x_next, lo, hi)."""
+    if root_above:
+        lo = x
+    else:
+        hi = x
+    xn = x - f / fp if fp != 0.0 else 0.5 * (lo + hi)
+    if not (lo < xn < hi):
+        xn = 0.5 * (lo + hi)
+    return xn, lo, hi
+
+
 @nb.njit(cache=True)
 def _mixture_quantile(w, m1, m2, s1, s2, u, uc):
     """Quantile of w N(m1, s1^2) + (1-w) N(m2, s2^2) at probability u (uc = 1 - u)."""
@@ -100,17 +115,10 @@ def _mixture_quantile(w, m1, m2, s1, s2, u, uc):
         else:
             f = w * ndtr((x - m1) / s1) + (1.0 - w) * ndtr((x - m2) / s2) - target
             fp = w * npdf((x - m1) / s1) / s1 + (1.0 - w) * npdf((x - m2) / s2) / s2
-        # bracket update: g(x) = F(x) - u is increasing (for S: decreasing)
-        inc = f < 0.0 if not upper else f > 0.0
-        if inc:
-            lo = x
-        else:
-            hi = x
         if f == 0.0:
             return x
-        xn = x - f / fp if fp != 0.0 else 0.5 * (lo + hi)
-        if not (lo < xn < hi):
-            xn = 0.5 * (lo + hi)
+        # g(x) = F(x) - u is increasing (for S: decreasing)
+        xn, lo, hi = _safeguarded_newton(x, f, fp, lo, hi, f < 0.0 if not upper else f > 0.0)
         if abs(xn - x) <= 1e-15 * (abs(x) + max(s1, s2)):
             return xn
         x = xn
@@ -182,15 +190,9 @@ def _gamma_log_quantile(a, lga, target, upper):
         f = (q - target) if upper else (p - target)
         dens = math.exp(a * s - math.exp(s) - lga)  # d/ds of P (of Q: its negative)
         fp = -dens if upper else dens
-        if (f < 0.0) != upper:  # the root lies above s
-            lo = s
-        else:
-            hi = s
         if f == 0.0:
             return s
-        sn = s - f / fp if fp != 0.0 else 0.5 * (lo + hi)
-        if not (lo < sn < hi):
-            sn = 0.5 * (lo + hi)
+        sn, lo, hi = _safeguarded_newton(s, f, fp, lo, hi, (f < 0.0) != upper)
         if abs(sn - s) <= 1e-15 * max(1.0, abs(s)):
             return sn
         s = sn
