@@ -23,8 +23,9 @@ from typing import Sequence
 
 import numpy as np
 from scipy import optimize
-from scipy.special import chdtrc, ndtri
+from scipy.special import chdtrc
 
+from kinrel._core.quantiles import normal_quantile
 from kinrel._core.validation import KinrelError, as_float_array, check_probability
 
 __all__ = ["MeanCumulativeFunction", "mean_cumulative_function", "SharedIntensityTest", "shared_intensity_test"]
@@ -138,7 +139,7 @@ def mean_cumulative_function(failure_times: Sequence, end_times, *, confidence: 
             own[i] = new
             e += 1
         var[j] = max(frozen + p2 - 2 * a_cum * p1 + r[j] * a_cum**2, 0.0)
-    z = float(ndtri(0.5 + confidence / 2))
+    z = normal_quantile(confidence)
     half = z * np.sqrt(var)
     return MeanCumulativeFunction(u, mcf, var, np.maximum(mcf - half, 0.0), mcf + half, r.astype(int), d.astype(int),
                                   confidence, k)

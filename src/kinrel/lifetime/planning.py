@@ -11,9 +11,10 @@ from dataclasses import dataclass
 from typing import Literal, Sequence
 
 import numpy as np
-from scipy.special import ndtr, ndtri
+from scipy.special import ndtr
 
 from kinrel._core.display import dataframe, field_item, summary
+from kinrel._core.quantiles import normal_quantile
 from kinrel._core.validation import (
     KinrelError,
     as_float_array,
@@ -223,7 +224,7 @@ def forecast_reliability(
     gain_se = check_nonnegative(gain_se, "gain_se")
     n_boot = int(check_positive(n_boot, "n_boot"))
     t = as_float_array(times, "times", ndim_min=1).reshape(-1)
-    zq = float(ndtri(0.5 + confidence / 2))
+    zq = normal_quantile(confidence)
     rng = np.random.default_rng(seed)
     r0, lo, hi = fun(model, reliability, t, calibrations, gain_se, zq, n_boot, rng, vectorized)
     return ReliabilityForecast(t, r0, lo, hi, confidence, method)

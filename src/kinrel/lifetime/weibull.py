@@ -15,6 +15,7 @@ import numpy as np
 from scipy import optimize, special, stats
 
 from kinrel._core.display import estimate, field_item, parameter_frame, summary
+from kinrel._core.quantiles import normal_quantile
 from kinrel._core.validation import KinrelError, as_float_array, check_choice, check_probability
 from kinrel.lifetime._records import settle_record
 
@@ -261,7 +262,7 @@ def fit_weibull(times, censored=None, *, confidence: float = 0.95) -> WeibullFit
         raise KinrelError("times: singular Fisher information at the Weibull estimate") from None
     if not np.all(np.linalg.eigvalsh(cov_s) > 0):
         raise KinrelError("times: Fisher information at the Weibull estimate is not positive definite")
-    zq = stats.norm.ppf(0.5 + confidence / 2)
+    zq = normal_quantile(confidence)
     se_lk = math.sqrt(cov_s[0, 0]) / k
     se_le = math.sqrt(cov_s[1, 1]) / eta_s
     shape_ci = (k * math.exp(-zq * se_lk), k * math.exp(zq * se_lk))

@@ -16,8 +16,8 @@ import warnings
 from typing import Literal, Sequence
 
 import numpy as np
-from scipy import stats
 
+from kinrel._core.quantiles import normal_quantile
 from kinrel._core.validation import KinrelError, KinrelWarning, as_float_array, check_choice, check_probability
 from kinrel.geometry.kinematics import parameter_jacobian
 from kinrel.geometry.model import RobotModel
@@ -164,7 +164,7 @@ def fit_error_model(
     tnames = list(names) + [f"{names[i]}:{names[j]}" for i, j in pairs]
     rank, groups, ident_t = confounded_groups(model.A, tnames, rcond=rcond)
     theta, it, conv = _fit_core(model, method, max_iter)
-    z = stats.norm.ppf(0.5 + level / 2.0)
+    z = normal_quantile(level)
     if uncertainty == "fisher":
         if method == "ml":
             cov_t = _cov_inverse(model.fisher(theta), ident_t)

@@ -41,6 +41,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, TypeVar
 
+from kinrel._core.quantiles import normal_quantile
 from kinrel._core.timing import Stopwatch, setup_total
 from kinrel._core.validation import KinrelError, check_positive, check_probability
 from kinrel.reliability.problem import ReliabilityResult
@@ -124,9 +125,7 @@ class Options:
     @property
     def z(self) -> float:
         """Two-sided standard normal quantile of :attr:`confidence`."""
-        from scipy.special import ndtri  # scipy.special, not scipy.stats (0.7 s to import)
-
-        return float(ndtri(0.5 + 0.5 * self.confidence))
+        return normal_quantile(self.confidence)
 
     @classmethod
     def of(cls, arguments: Mapping[str, Any], *, default_target: tuple[str, float] = ("ci_half_width", DEFAULT_HALF_WIDTH)

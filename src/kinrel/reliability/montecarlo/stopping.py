@@ -11,19 +11,14 @@ import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.special import ndtri
 
+from kinrel._core.quantiles import normal_quantile
 from kinrel._core.timing import Stopwatch
 from kinrel._core.validation import KinrelWarning
 from kinrel.reliability.options import Options
 
 
 # ----------------------------------------------------------------------------- intervals
-def normal_quantile(confidence: float) -> float:
-    """Two-sided standard normal quantile ``z`` of a confidence level (0.95 -> 1.95996...)."""
-    return float(ndtri(0.5 + 0.5 * confidence))
-
-
 def wilson_bounds(k: ArrayLike, n: ArrayLike, z: float) -> tuple[np.ndarray, np.ndarray]:
     """Wilson score bounds of binomial proportions, vectorised: ``k`` successes of ``n`` at quantile ``z``.
 
