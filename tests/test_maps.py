@@ -170,16 +170,42 @@ def test_cell_kernel_counts_equal_montecarlo_kernel(study):
         montecarlo.count_cells(bc, keys, [[3, 0, 1024]])
 
 
-def test_cv_statistics_match_montecarlo_formula():
-    from kinrel.reliability.montecarlo.estimators import cv_stats as _cv_stats
-    from kinrel.reliability.options import Options
+def test_cv_statistics_against_a_direct_regression_on_the_samples():
+    """The count formulas (one home: estimators.cv_statistics, used by maps and by cv) against the
+    control-variate regression computed from the 0/1 samples themselves with numpy (ddof=0)."""
+    from kinrel.reliability.montecarlo.estimators import cv_statistics, cv_stats
+    from kinrel.reliability.montecarlo.stopping import wilson
 
-    z = Options().z
-    for ny, nc, nyc, n, r in [(3600, 3602, 3599, 4096, 0.88), (4000, 4000, 4000, 4096, 0.97), (500, 560, 470, 8192, 0.07)]:
-        e, hs, b, d = batch.cv_statistics(ny, nc, nyc, n, r, z)
-        e2, hs2, b2, _, d2 = _cv_stats(ny, nc, nyc, n, r, z)
-        assert float(e) == pytest.approx(e2, rel=1e-13) and float(hs) == pytest.approx(hs2, rel=1e-12)
-        assert float(b) == pytest.approx(b2, rel=1e-13) and float(d) == d2
+    z = 1.959963984540054
+    cases = [(3600, 3602, 3550, 4096, 0.88), (500, 560, 470, 8192, 0.07), (4000, 4000, 4000, 4096, 0.97),
+             (4090, 4096, 4090, 4096, 0.999)]
+    for ny, nc, nyc, n, r in cases:
+        y = np.zeros(n)
+        c = np.zeros(n)
+        y[:nyc] = c[:nyc] = 1                            # both inside
+        y[nyc:ny] = 1                                    # only the exact pose inside
+        c[ny:ny + nc - nyc] = 1                          # only the first-order pose inside
+        assert (y.sum(), c.sum(), (y * c).sum()) == (ny, nc, nyc)
+        vc = c.var()
+        b_ref = np.cov(y, c, ddof=0)[0, 1] / vc if vc > 0 else 0.0
+        est_ref = y.mean() - b_ref * (c.mean() - r)
+        resid = (y - b_ref * c).var()
+        disc = int(np.sum(y != c))
+        if disc < 30:  # the documented floor: Wilson upper limit of the discordance rate
+            resid = max(resid, wilson(disc, n, 0.95)[1])
+        e, hs, b, vrf, d = cv_statistics(ny, nc, nyc, n, r, z)
+        assert float(e) == pytest.approx(est_ref, rel=1e-12, abs=1e-15)
+        assert float(b) == pytest.approx(b_ref, rel=1e-12, abs=1e-15)
+        assert float(hs) == pytest.approx(z * np.sqrt(resid / n), rel=1e-9)
+        assert float(vrf) == pytest.approx(y.var() / resid, rel=1e-9) and int(d) == disc
+        assert cv_stats(ny, nc, nyc, n, r, z) == pytest.approx((float(e), float(hs), float(b), float(vrf), disc))
+    # vectorised: a batch gives the per-case values, shapes kept
+    arr = np.array(cases, dtype=float)
+    out = cv_statistics(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], z)
+    for k, (ny, nc, nyc, n, r) in enumerate(cases):
+        one = cv_statistics(ny, nc, nyc, n, r, z)
+        assert all(o.shape == (len(cases),) for o in out)
+        assert all(float(o[k]) == float(v) for o, v in zip(out, one))
 
 
 def test_cv_map_agrees_with_per_cell_estimator(study):

@@ -34,6 +34,7 @@ from kinrel._core.validation import KinrelError, as_float_array, check_choice, c
 from kinrel.geometry.kinematics import condition_number, singularity_distances
 from kinrel.geometry.model import RobotModel
 from kinrel.reliability.montecarlo import BatchChain, batch_chain, count_cells
+from kinrel.reliability.montecarlo.estimators import cv_statistics
 from kinrel.reliability.montecarlo.stopping import normal_quantile, wilson_bounds
 from kinrel.uncertainty.errormodel import ErrorModel
 from kinrel.uncertainty.propagation import propagate
@@ -46,7 +47,6 @@ __all__ = [
     "evaluate_checked",
     "sampled_reliability",
     "cell_reliability",
-    "cv_statistics",
     "cell_keys",
     "resolve_seed",
     "check_method",
@@ -307,26 +307,6 @@ def _empty_eval(singularities):
     return out
 
 
-def cv_statistics(ny, nc, nyc, n, r_lin, z):
-    """Vectorised control-variate statistics (the formulas of :func:`kinrel.reliability.montecarlo.cv`).
-
-    Returns (estimate, statistical half-width, b, discordant count) arrays.
-    """
-    ny, nc, nyc, n = (np.asarray(a, dtype=float) for a in (ny, nc, nyc, n))
-    py, pc, pyc = ny / n, nc / n, nyc / n
-    vy = py * (1 - py)
-    vc = pc * (1 - pc)
-    cov = pyc - py * pc
-    pos = vc > 0
-    b = np.where(pos, cov / np.where(pos, vc, 1.0), 0.0)
-    est = py - b * (pc - r_lin)
-    resid = np.maximum(vy - np.where(pos, cov * cov / np.where(pos, vc, 1.0), 0.0), 0.0)
-    disc = ny + nc - 2 * nyc
-    floor = wilson_bounds(disc, n, z)[1]
-    resid = np.where(disc < 30, np.maximum(resid, floor), resid)
-    return est, z * np.sqrt(resid / n), b, disc
-
-
 def _blocks_needed(cnt, n, r_lin, bias, h, z, linear, horizon: int = 64) -> np.ndarray:
     """Fewest extra blocks after which the predicted half-width meets ``h``.
 
@@ -341,7 +321,7 @@ def _blocks_needed(cnt, n, r_lin, bias, h, z, linear, horizon: int = 64) -> np.n
     f = n2 / n[:, None]
     c = cnt.astype(float)
     if linear:
-        _, hs, b, _ = cv_statistics(c[:, 0:1] * f, c[:, 1:2] * f, c[:, 2:3] * f, n2, r_lin[:, None], z)
+        _, hs, b, _, _ = cv_statistics(c[:, 0:1] * f, c[:, 1:2] * f, c[:, 2:3] * f, n2, r_lin[:, None], z)
         hw = hs + bias[:, None]
     else:
         lo, hi = wilson_bounds(c[:, 0:1] * f, n2, z)
@@ -394,7 +374,7 @@ def sampled_reliability(bc: BatchChain, keys, r_lin, r_err, *, method: str = "cv
         n[todo] += BLOCK * add[todo]
         t = todo
         if linear:
-            e, hs, b, d = cv_statistics(cnt[t, 0], cnt[t, 1], cnt[t, 2], n[t], r_lin[t], z)
+            e, hs, b, _, d = cv_statistics(cnt[t, 0], cnt[t, 1], cnt[t, 2], n[t], r_lin[t], z)
             bias = np.abs(b) * r_err[t]
             disc[t] = d
         else:

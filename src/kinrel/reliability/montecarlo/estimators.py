@@ -18,6 +18,7 @@ import math
 from typing import Callable, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from kinrel._core.validation import KinrelError, check_choice
 from kinrel._numba.rng import seed_key
@@ -29,7 +30,7 @@ from kinrel.reliability.montecarlo.stopping import Sequential, clopper_pearson, 
 from kinrel.reliability.options import DEFAULT_MAX, Options, Progress, estimator
 from kinrel.reliability.problem import Problem, ReliabilityResult
 
-__all__ = ["mc", "qmc", "lhs", "cv", "cv_stats", "mc_run", "cv_run", "CV_FIRST"]
+__all__ = ["mc", "qmc", "lhs", "cv", "cv_stats", "cv_statistics", "mc_run", "cv_run", "CV_FIRST"]
 
 _MIN_BATCH = 16 * BLOCK
 _POINT_CHUNK = 1 << 15  # QMC/LHS points evaluated per kernel call (bounded memory)
@@ -368,28 +369,53 @@ def lhs(problem: Problem, *, samples: int | None = None, ci_half_width: float | 
 
 
 # ----------------------------------------------------------------------------- cv
-def cv_stats(ny: int, nc: int, nyc: int, n: int, r_lin: float, z: float) -> tuple[float, float, float, float, int]:
-    """Control-variate statistics of counts: (estimate, statistical half-width, optimal b, VRF, discordant).
+def cv_statistics(ny: ArrayLike, nc: ArrayLike, nyc: ArrayLike, n: ArrayLike, r_lin: ArrayLike,
+                  z: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Control-variate statistics of counts, vectorised (the one home of the cv formulas).
 
-    ``ny``, ``nc``, ``nyc``: samples with the exact pose inside, the first-order pose
-    inside, both, of ``n``; ``r_lin = E[C]``; ``z`` the two-sided normal quantile of the
-    interval's confidence. With few discordant samples (< 30) the residual variance is
-    poorly known, so it is floored by the Wilson upper limit, at the same confidence, of
-    the discordance rate (``var(Y - C) <= P(Y != C)``).
+    Parameters
+    ----------
+    ny, nc, nyc, n : array_like
+        Samples with the exact pose inside, the first-order pose inside, both, of ``n``
+        (broadcast together; counts may be fractional when a caller extrapolates them).
+    r_lin : array_like
+        ``E[C]``, the first-order reliability.
+    z : float
+        Two-sided normal quantile of the interval's confidence.
+
+    Returns
+    -------
+    estimate, half_width, b, vrf, discordant : ndarray
+        ``Y_bar - b (C_bar - r_lin)`` with the optimal ``b = cov(Y, C) / var(C)`` (0 when
+        ``var(C) = 0``), the statistical half-width ``z sqrt(var(Y - b C) / n)``, ``b``, the
+        variance-reduction factor ``var(Y) / var(Y - b C)`` (inf when the residual is 0)
+        and the number of discordant samples ``Y != C``. With fewer than 30 discordant
+        samples the residual variance is poorly known, so it is floored by the Wilson
+        upper limit, at the same confidence, of the discordance rate
+        (``var(Y - C) <= P(Y != C)``).
     """
+    ny, nc, nyc, n = (np.asarray(a, dtype=float) for a in (ny, nc, nyc, n))
     py, pc, pyc = ny / n, nc / n, nyc / n
     vy = py * (1 - py)
     vc = pc * (1 - pc)
     cov = pyc - py * pc
-    b = cov / vc if vc > 0 else 0.0
-    est = py - b * (pc - r_lin)
-    resid = max(vy - (cov * cov / vc if vc > 0 else 0.0), 0.0)
+    pos = vc > 0
+    safe_vc = np.where(pos, vc, 1.0)
+    b = np.where(pos, cov / safe_vc, 0.0)
+    est = py - b * (pc - np.asarray(r_lin, dtype=float))
+    resid = np.maximum(vy - np.where(pos, cov * cov / safe_vc, 0.0), 0.0)
     disc = ny + nc - 2 * nyc
-    if disc < 30:
-        resid = max(resid, float(wilson_bounds(disc, n, z)[1]))
-    hw = z * math.sqrt(resid / n)
-    vrf = vy / resid if resid > 0 else math.inf
-    return est, hw, b, vrf, disc
+    resid = np.where(disc < 30, np.maximum(resid, wilson_bounds(disc, n, z)[1]), resid)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vrf = np.where(resid > 0, vy / np.where(resid > 0, resid, 1.0), np.inf)
+    return est, z * np.sqrt(resid / n), b, vrf, disc
+
+
+def cv_stats(ny: int, nc: int, nyc: int, n: int, r_lin: float, z: float) -> tuple[float, float, float, float, int]:
+    """:func:`cv_statistics` of one set of counts, as Python numbers:
+    (estimate, statistical half-width, optimal b, VRF, discordant)."""
+    est, hw, b, vrf, disc = cv_statistics(ny, nc, nyc, n, r_lin, z)
+    return float(est), float(hw), float(b), float(vrf), int(disc)
 
 
 @estimator("cv")
