@@ -51,6 +51,13 @@ def test_the_documented_example_runs(tmp_path, capsys):
     code, out, _ = _run(capsys, "fleet", "forecast", db, "--serial", "EX-0001", "--points", "5", "--json")
     fc = json.loads(out)["robots"][0]
     assert fc["serial"] == "EX-0001" and len(fc["times_h"]) == 5 and len(fc["targets"]) == 3
+    code, out, _ = _run(capsys, "fleet", "forecast", db, "--serial", "EX-0001", "--points", "5")
+    lines = out.splitlines()[1:]
+    assert code == 0 and len(lines) == 3
+    for line, t in zip(lines, fc["targets"]):  # the text says what the JSON says
+        name, c = t["name"], t["time_below_r_min_h"]
+        assert name in line
+        assert (f"below R_min at {c:,.0f} h" in line) if c is not None else ("stays above R_min to" in line)
 
 
 @pytest.mark.parametrize("argv, match", [

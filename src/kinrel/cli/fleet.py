@@ -183,9 +183,9 @@ def _forecast(args) -> int:
         print(f"{f.serial}: R_min = {f.r_min:g}, from {f.times[0]:,.0f} h to {f.times[-1]:,.0f} h")
         for j, name in enumerate(f.targets):
             c = f.crossing_h[j]
-            cross = "not before the end" if c != c else f"{c:,.0f} h"
+            cross = f"stays above R_min to {f.times[-1]:,.0f} h" if c != c else f"below R_min at {c:,.0f} h"
             print(f"  {name:<12} R = {f.reliability[j, 0]:.4f} -> {f.reliability[j, -1]:.4f} "
-                  f"[{f.lower[j, -1]:.4f}, {f.upper[j, -1]:.4f}]   below R_min at {cross}")
+                  f"[{f.lower[j, -1]:.4f}, {f.upper[j, -1]:.4f}]   {cross}")
     if skipped:
         print(f"no forecast (see `kinrel fleet status`): {', '.join(skipped)}", file=sys.stderr)
     return 0
