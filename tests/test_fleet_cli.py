@@ -46,8 +46,19 @@ def test_the_documented_example_runs(tmp_path, capsys):
     for r in doc["robots"]:
         for a in r["alerts"]:
             assert a["kind"] in ("growth", "forecast", "below") and a["message"]
+    overdue = [r["serial"] for r in doc["robots"]
+               if r["next_recalibration_h"] is not None and r["next_recalibration_h"] <= r["last_hours"]]
+    assert [r["serial"] for r in doc["robots"] if r["overdue"]] == overdue
+    assert 0 < len(overdue) < len(doc["robots"])  # the example has both
     code, out, _ = _run(capsys, "fleet", "status", db)
     assert code == 0 and "robots" in out.splitlines()[0]
+    assert sorted(line.split()[0] for line in out.splitlines()[2:] if " overdue " in line) == sorted(overdue)
+    from kinrel.fleet.compute import fleet_status
+    from kinrel.fleet.pages import fleet_page
+    from kinrel.fleet.store import open_db
+
+    page = fleet_page(fleet_status(open_db(db)))
+    assert page.count('class="alert overdue"') == len(overdue)
     code, out, _ = _run(capsys, "fleet", "forecast", db, "--serial", "EX-0001", "--points", "5", "--json")
     fc = json.loads(out)["robots"][0]
     assert fc["serial"] == "EX-0001" and len(fc["times_h"]) == 5 and len(fc["targets"]) == 3

@@ -152,13 +152,13 @@ def _status(args) -> int:
         return _emit(args, st.to_dict(), "")
     n_alert = sum(1 for r in st.robots if r.alerts)
     print(f"{len(st.robots)} robots, {n_alert} with alerts (computed in {st.elapsed_s:.2f} s)")
-    print(f"{'serial':<14} {'cell':<10} {'hours':>9} {'growth':>7} {'next recal. h':>13} {'date':>10}  alerts")
+    print(f"{'serial':<14} {'cell':<10} {'hours':>9} {'growth':>7} {'next recal. h':>21} {'date':>10}  alerts")
     for r in st.robots:
         g = "" if r.growth is None else f"{100 * r.growth:.0f} %"
-        nh = "" if r.next_recalibration_h is None else f"{r.next_recalibration_h:,.0f}"
+        nh = "" if r.next_recalibration_h is None else f"{r.next_recalibration_h:,.0f}" + (" overdue" if r.overdue else "")
         hrs = "" if r.last_hours is None else f"{r.last_hours:,.0f}"
         al = "; ".join(a.message for a in r.alerts) or ("; ".join(r.notes) if r.notes else "-")
-        print(f"{r.serial:<14} {r.cell[:10]:<10} {hrs:>9} {g:>7} {nh:>13} {r.next_recalibration_date or '':>10}  {al}")
+        print(f"{r.serial:<14} {r.cell[:10]:<10} {hrs:>9} {g:>7} {nh:>21} {r.next_recalibration_date or '':>10}  {al}")
     if st.shared_intensity is not None:
         print("failures: " + st.shared_intensity.conclusion())
     for n in st.notes:

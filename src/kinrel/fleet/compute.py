@@ -213,13 +213,20 @@ class RobotStatus:
     notes: tuple[str, ...] = ()
     urgency: tuple = field(default=(), compare=False)
 
+    @property
+    def overdue(self) -> bool:
+        """The next recalibration falls at or before the last check's operating hours (it is due now)."""
+        return (self.next_recalibration_h is not None and self.last_hours is not None
+                and self.next_recalibration_h <= self.last_hours)
+
     def to_dict(self) -> dict:
         return {"serial": self.serial, "model": self.model, "cell": self.cell, "n_checks": self.n_checks,
                 "last_check": self.last_check, "last_hours": self.last_hours, "epoch_start_h": self.epoch_start_h,
                 "n_epoch_checks": self.n_epoch_checks, "growth": self.growth, "fit": self.fit, "r_min": self.r_min,
                 "targets": [t.to_dict() for t in self.targets], "next_recalibration_h": self.next_recalibration_h,
-                "next_recalibration_date": self.next_recalibration_date, "alerts": [a.to_dict() for a in self.alerts],
-                "n_failures": self.n_failures, "crow_amsaa": self.crow_amsaa, "notes": list(self.notes)}
+                "next_recalibration_date": self.next_recalibration_date, "overdue": self.overdue,
+                "alerts": [a.to_dict() for a in self.alerts], "n_failures": self.n_failures, "crow_amsaa": self.crow_amsaa,
+                "notes": list(self.notes)}
 
 
 @dataclass(frozen=True, eq=False)

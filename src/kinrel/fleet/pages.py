@@ -21,7 +21,7 @@ body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;mar
 h1{font-size:1.4em} h2{font-size:1.15em;margin-top:1.6em}
 table{border-collapse:collapse;font-size:0.9em} th,td{border:1px solid #ccc;padding:3px 7px;text-align:left}
 th{background:#f0f0f0} td.num{text-align:right;font-variant-numeric:tabular-nums}
-tr.alert td{background:#fff1ef} .alert{color:#b3261e} .ok{color:#2e7d32} .muted{color:#666}
+tr.alert td{background:#fff1ef} .alert{color:#b3261e} .overdue{font-weight:600} .ok{color:#2e7d32} .muted{color:#666}
 img{max-width:100%;height:auto;border:1px solid #ddd;margin:0.4em 0}
 .figs{display:flex;flex-wrap:wrap;gap:12px} .figs figure{margin:0;max-width:640px}
 """
@@ -30,6 +30,11 @@ img{max-width:100%;height:auto;border:1px solid #ddd;margin:0.4em 0}
 def _doc(title: str, body: str) -> str:
     return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{escape(title)}</title>"
             f"<style>{_CSS}</style></head><body>{body}</body></html>\n")
+
+
+#: Marks a next recalibration at or before the last check (due now).
+_OVERDUE = " <span class=\"alert overdue\">overdue</span>"
+_EMPTY_ROW = "<tr><td colspan=\"{n}\" class=\"muted\">{what}</td></tr>"
 
 
 def _num(x, fmt: str = "{:,.0f}", empty: str = "") -> str:
@@ -51,7 +56,8 @@ def fleet_page(status, *, title: str = "kinrel fleet") -> str:
             f"<td>{escape(r.cell)}</td><td>{escape(r.model)}</td><td>{escape((r.last_check or '')[:10])}</td>"
             f"<td class=\"num\">{_num(r.last_hours)}</td>"
             f"<td class=\"num\">{_num(None if r.growth is None else 100 * r.growth, '{:.0f} %')}</td>"
-            f"<td class=\"num\">{_num(rmin_now, '{:.4f}')}</td><td class=\"num\">{_num(r.next_recalibration_h)}</td>"
+            f"<td class=\"num\">{_num(rmin_now, '{:.4f}')}</td>"
+            f"<td class=\"num\">{_num(r.next_recalibration_h)}{_OVERDUE if r.overdue else ''}</td>"
             f"<td>{escape(r.next_recalibration_date or '')}</td><td class=\"num\">{r.n_failures}</td><td>{alerts}</td></tr>")
     n_alert = sum(1 for r in status.robots if r.alerts)
     si = status.shared_intensity
@@ -116,7 +122,7 @@ def _sigma_figure(robot, status):
 
             tt = np.linspace(status.epoch_start_h, h.max(), 100)
             ax.plot(tt, f["intercept"] + f["slope"] * weibull_phi(tt, f["shape"], f["scale_h"]), color=OKABE_ITO[1],
-                    lw=1.5, label="fit since calibration")
+                    lw=1.5, label="fit since the last calibration (or commissioning)")
         ax.set_xlabel("operating time (h)")
         ax.set_ylabel("σ² measure: tr(Σ) (mm²)" if kind == "trace" else "RP² (mm²)")
         ax.set_title("σ²(t) with calibration resets")
@@ -185,7 +191,8 @@ def robot_page(robot, status, forecast, mcf) -> str:
                 ("last check", escape(f"{(status.last_check or '-')} at {_num(status.last_hours)} h")),
                 ("σ² growth since calibration", _num(None if status.growth is None else 100 * status.growth, "{:.1f} %", "-")),
                 ("next recalibration", escape(f"{_num(status.next_recalibration_h, '{:,.0f} h', '-')} "
-                                              f"{status.next_recalibration_date or ''}")),
+                                              f"{status.next_recalibration_date or ''}")
+                 + (_OVERDUE + escape(f" (at or before the last check, {status.last_hours:,.0f} h)") if status.overdue else "")),
                 ("failures", str(status.n_failures))])
     trows = "".join(f"<tr><td>{escape(t.name)}</td><td class=\"num\">{t.r_now:.4f}</td>"
                     f"<td class=\"num\">{_num(t.crossing_h, '{:,.0f}', 'not before ' + _num(status.t_max))}</td></tr>"
@@ -203,8 +210,8 @@ def robot_page(robot, status, forecast, mcf) -> str:
             f"<h2>Alerts</h2><ul id=\"alerts\">{alerts}{notes}</ul><h2>Targets</h2>{targets}"
             f"<h2>Figures</h2><div class=\"figs\">{figs}</div>"
             "<h2>Calibrations</h2><table><thead><tr><th>date</th><th>hours</th><th>reset</th><th>γ</th><th>note</th></tr>"
-            f"</thead><tbody>{crows}</tbody></table>"
+            f"</thead><tbody>{crows or _EMPTY_ROW.format(n=5, what='no calibration recorded')}</tbody></table>"
             "<h2>Failures (last 50)</h2><table><thead><tr><th>date</th><th>hours</th><th>component</th><th>accuracy</th></tr>"
-            f"</thead><tbody>{frows}</tbody></table>"
+            f"</thead><tbody>{frows or _EMPTY_ROW.format(n=4, what='no failure recorded')}</tbody></table>"
             f"<p class=\"muted\">JSON: <a href=\"/api/robots/{quote(robot.serial, safe='')}\">/api/robots/{escape(robot.serial)}</a></p>")
     return _doc(f"kinrel fleet: {robot.serial}", body)
