@@ -26,12 +26,27 @@ def _run(capsys, *argv):
 def test_the_documented_example_runs(tmp_path, capsys):
     db = str(tmp_path / "fleet.db")
     assert _run(capsys, "fleet", "init", db)[0] == 0
+    code, out, _ = _run(capsys, "fleet", "import-robots", db, str(EX / "robots.csv"), "--study", str(EX / "lrmate_cell.toml"),
+                        "--json")
+    assert code == 0 and json.loads(out)["added"] == len(_rows("robots.csv"))
+    code, out, _ = _run(capsys, "fleet", "import-calibrations", db, str(EX / "calibrations.csv"), "--json")
+    assert code == 0 and json.loads(out)["added"] == len(_rows("calibrations.csv"))
+    # one at a time, as add-robot / calibrated do, gives the same fleet (checked on a second database)
+    db1 = str(tmp_path / "one_by_one.db")
+    assert _run(capsys, "fleet", "init", db1)[0] == 0
     for r in _rows("robots.csv"):
-        code, out, _ = _run(capsys, "fleet", "add-robot", db, "--serial", r["serial"], "--cell", r["cell"],
+        code, out, _ = _run(capsys, "fleet", "add-robot", db1, "--serial", r["serial"], "--cell", r["cell"],
                             "--commissioned", r["commissioned"], "--study", str(EX / "lrmate_cell.toml"), "--json")
         assert code == 0 and json.loads(out)["targets"] == ["compact", "medium", "extended"]
     for c in _rows("calibrations.csv"):
-        assert _run(capsys, "fleet", "calibrated", db, "--serial", c["serial"], "--hours", c["hours"], "--date", c["date"])[0] == 0
+        assert _run(capsys, "fleet", "calibrated", db1, "--serial", c["serial"], "--hours", c["hours"], "--date", c["date"])[0] == 0
+    from kinrel.fleet.records import load_fleet
+    from kinrel.fleet.store import open_db
+
+    def _robots(url):
+        return [(x.serial, x.cell, x.commissioned, x.model, [(c["hours"], c["date"]) for c in x.calibrations])
+                for x in load_fleet(open_db(url)).robots]
+    assert _robots(db) == _robots(db1)
     code, out, _ = _run(capsys, "fleet", "import-checks", db, str(EX / "checks.csv"), "--json")
     assert code == 0 and json.loads(out)["added"] == len(_rows("checks.csv"))
     code, out, _ = _run(capsys, "fleet", "import-checks", db, str(EX / "checks.csv"), "--json")
@@ -55,7 +70,6 @@ def test_the_documented_example_runs(tmp_path, capsys):
     assert sorted(line.split()[0] for line in out.splitlines()[2:] if " overdue " in line) == sorted(overdue)
     from kinrel.fleet.compute import fleet_status
     from kinrel.fleet.pages import fleet_page
-    from kinrel.fleet.store import open_db
 
     page = fleet_page(fleet_status(open_db(db)))
     assert page.count('class="alert overdue"') == len(overdue)

@@ -281,6 +281,65 @@ def test_calibrations(engine):
     assert [c["hours"] for c in load_fleet(engine).robot("A1").calibrations] == [500.0]
 
 
+def test_import_robots_and_calibrations_are_transactional_and_idempotent(engine, tmp_path):
+    from kinrel.fleet.records import load_fleet
+    from kinrel.fleet.store import Conflict, add_robot, import_calibrations, import_robots
+
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "studies" / "cell.toml").write_text(STUDY.read_text(), encoding="utf-8")
+    robots = write(tmp_path / "robots.csv", "# fleet\nserial,cell,commissioned,study,model\n"
+                   "R1,c1,2024-01-01,studies/cell.toml,\n"      # relative to the file's folder
+                   "R2,c1,2024-01-02,,fanuc_lrmate200id7l\n"
+                   "R3,c2,2024-01-03,,\n")                       # takes the argument
+    r = import_robots(engine, robots, study=STUDY)
+    assert (r.added, r.skipped, r.already_imported) == (3, 0, False)
+    fleet = load_fleet(engine)
+    kinds = {x.serial: x.model_kind for x in fleet.robots}
+    assert kinds == {"R1": "study", "R2": "catalogue", "R3": "study"}
+    before = counts(engine)
+    assert before["targets"] == 6  # the study's three targets, twice
+    assert import_robots(engine, robots, study=STUDY).already_imported and counts(engine) == before
+    # the same robots in another file (a new row and two present ones): only the new one is added
+    more = write(tmp_path / "more.csv", "serial,cell,commissioned,model\nR2,c1,2024-01-02,fanuc_lrmate200id7l\n"
+                 "R4,c3,2024-02-01,fanuc_lrmate200id7l\n")
+    r = import_robots(engine, more)
+    assert (r.added, r.skipped) == (1, 1)
+    # a present serial with other data, a duplicate serial in a file, a bad row: the file is refused whole
+    for text, exc, match in [
+        ("serial,cell,commissioned,model\nR9,c,2024-01-01,fanuc_lrmate200id7l\nR2,other,2024-01-02,fanuc_lrmate200id7l\n",
+         Conflict, "line 3: robot 'R2' is already in the fleet with a different cell"),
+        ("serial,commissioned,model\nR9,2024-01-01,fanuc_lrmate200id7l\nR9,2024-01-01,fanuc_lrmate200id7l\n",
+         Conflict, "line 3: serial 'R9' is already on line 2"),
+        ("serial,commissioned,model\nR9,2024-01-01,fanuc_lrmate200id7l\nR8,yesterday,fanuc_lrmate200id7l\n",
+         KinrelError, "line 3: commissioned"),
+        ("serial,commissioned,model\nR9,2024-01-01,no_such_robot\n", KinrelError, "line 2: .*robot"),
+        ("serial,commissioned\nR9,2024-01-01\n", KinrelError, "line 2: model/study"),
+        ("serial,cell\nR9,c\n", KinrelError, "line 2: expected a 'commissioned' date"),
+    ]:
+        n = counts(engine)
+        with pytest.raises(exc, match=match):
+            import_robots(engine, write(tmp_path / "bad.csv", text))
+        assert counts(engine) == n
+    with pytest.raises(Conflict):  # add_robot keeps refusing a present serial
+        add_robot(engine, serial="R4", commissioned="2024-02-01", model="fanuc_lrmate200id7l")
+    # calibrations: one transaction; the same rows again are present, a contradicting one is refused
+    cals = write(tmp_path / "cal.csv", "serial,hours,date,gamma\nR1,500,2024-03-01,0.85\nR2,700,2024-03-05,\n")
+    r = import_calibrations(engine, cals)
+    assert (r.added, r.skipped) == (2, 0) and import_calibrations(engine, cals).already_imported
+    again = write(tmp_path / "cal2.csv", "serial,hours,date,gamma\nR1,500,2024-03-01,0.85\nR3,900,2024-04-01,\n")
+    assert (import_calibrations(engine, again).added, import_calibrations(engine, again).skipped) == (1, 0)
+    n = counts(engine)
+    for text, match in [("serial,hours,date\nR4,100,2024-05-01\nR1,500,2024-03-09\n", "line 3: robot 'R1' already has a calibration"),
+                        ("serial,hours,date,gamma\nR4,100,2024-05-01,1.5\n", "line 2: gamma"),
+                        ("serial,hours,date,reset\nR4,100,2024-05-01,some\n", "line 2: reset"),
+                        ("serial,hours,date\nNOPE,100,2024-05-01\n", "unknown robot 'NOPE'")]:
+        with pytest.raises(KinrelError, match=match):
+            import_calibrations(engine, write(tmp_path / "badcal.csv", text))
+        assert counts(engine) == n
+    cal = {x.serial: [c["hours"] for c in x.calibrations] for x in load_fleet(engine).robots}
+    assert cal == {"R1": [500.0], "R2": [700.0], "R3": [900.0], "R4": []}
+
+
 # ----------------------------------------------------------------------------- kill mid-import
 _KILL_SCRIPT = """
 import sys

@@ -30,9 +30,17 @@ def register(sub) -> None:
     g.add_argument("--model", metavar="NAME|URDF", help="catalogue robot name or URDF file (no R(t) without a study)")
     a.add_argument("--cell", default="")
     a.add_argument("--commissioned", required=True, metavar="DATE", help="commissioning date (ISO 8601)")
-    for name, what in (("import-checks", "accuracy checks"), ("import-failures", "failure events")):
+    a = action("import-robots", "register the robots of a CSV (serial, commissioned, optional cell and study or model "
+               "per row; one transaction; the same file twice adds nothing)", _import_robots)
+    a.add_argument("file", metavar="FILE.csv")
+    g = a.add_mutually_exclusive_group()
+    g.add_argument("--study", metavar="STUDY.toml", help="study file for the rows without a study or model column")
+    g.add_argument("--model", metavar="NAME|URDF", help="catalogue robot or URDF for the rows without a study or model")
+    for name, what in (("import-checks", "accuracy checks"), ("import-failures", "failure events"),
+                       ("import-calibrations", "calibrations (serial, hours, date, optional reset, gamma, note)")):
         a = action(name, f"import a CSV of {what} (one transaction; the same file twice adds nothing)",
-                   _import_checks if name == "import-checks" else _import_failures)
+                   {"import-checks": _import_checks, "import-failures": _import_failures,
+                    "import-calibrations": _import_calibrations}[name])
         a.add_argument("file", metavar="FILE.csv")
         a.add_argument("--serial", help="the robot, when the file has no serial column")
         if name == "import-checks":
@@ -109,15 +117,17 @@ def _add_robot(args) -> int:
 
 def _import(args, kind) -> int:
     from kinrel._core.validation import KinrelError
-    from kinrel.fleet.store import import_checks, import_failures, import_iso9283, open_db
+    from kinrel.fleet.store import import_calibrations, import_checks, import_failures, import_iso9283, import_robots, open_db
 
-    if kind == "checks" and args.iso9283:
+    if kind == "robots":
+        r = import_robots(open_db(args.db), args.file, study=args.study, model=args.model)
+    elif kind == "checks" and args.iso9283:
         if args.serial is None or args.time is None or args.hours is None:
             raise KinrelError("--iso9283: give the check's --serial, --time and --hours")
         r = import_iso9283(open_db(args.db), args.file, serial=args.serial, time=args.time, hours=args.hours,
                            pose=args.pose)
     else:
-        fn = import_checks if kind == "checks" else import_failures
+        fn = {"checks": import_checks, "failures": import_failures, "calibrations": import_calibrations}[kind]
         r = fn(open_db(args.db), args.file, serial=args.serial)
     if r.already_imported:
         text = f"{args.file}: already imported (same SHA-256); nothing added"
@@ -132,6 +142,14 @@ def _import_checks(args) -> int:
 
 def _import_failures(args) -> int:
     return _import(args, "failures")
+
+
+def _import_robots(args) -> int:
+    return _import(args, "robots")
+
+
+def _import_calibrations(args) -> int:
+    return _import(args, "calibrations")
 
 
 def _calibrated(args) -> int:

@@ -15,7 +15,8 @@ from kinrel._core.lazy import attach
 __getattr__, __dir__, __all__ = attach(__name__, {
     "kinrel.fleet.store": [
         "database_url", "open_db", "init_db", "schema_revision", "add_robot", "import_checks", "import_failures",
-        "import_iso9283", "add_calibration", "post_check", "post_failure", "ImportResult", "integrity_check",
+        "import_iso9283", "add_calibration", "import_robots", "import_calibrations", "post_check", "post_failure",
+        "ImportResult", "integrity_check",
         "UnknownRobot", "Conflict",
     ],
     "kinrel.fleet.records": ["RobotData", "FleetData", "load_fleet"],

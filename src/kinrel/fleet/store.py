@@ -42,8 +42,9 @@ from kinrel.fleet.schema import SCHEMA_HEAD, calibrations, checks, failures, imp
 from kinrel.lifetime.logs import read_csv_rows
 
 __all__ = [
-    "database_url", "open_db", "init_db", "schema_revision", "add_robot", "import_checks", "import_failures",
-    "add_calibration", "import_iso9283", "post_check", "post_failure", "ImportResult", "integrity_check", "robot_serials",
+    "database_url", "open_db", "init_db", "schema_revision", "add_robot", "import_robots", "import_checks",
+    "import_failures", "add_calibration", "import_calibrations", "calibration_record", "import_iso9283", "post_check",
+    "post_failure", "ImportResult", "integrity_check", "robot_serials",
     "UnknownRobot", "Conflict",
 ]
 
@@ -334,6 +335,59 @@ def _study_text(path) -> tuple[str, str, Any]:
     return text, str(p.resolve()), study
 
 
+def _robot_values(*, serial, commissioned, model=None, study=None, cell="", studies: dict | None = None) -> dict:
+    """A robot's validated row (``robots`` columns but ``created``) and its targets ``[(name, q)]``
+    under ``"targets"``; ``studies`` caches parsed study files by path."""
+    serial = _text(serial, "serial", limit=120)
+    if not serial or "/" in serial or not serial.isprintable():
+        raise KinrelError(f"serial: expected a printable serial number without '/', got {serial!r}")
+    when = parse_time(commissioned, "commissioned")[:10]
+    cell = _text(cell, "cell", limit=200)
+    text = path = None
+    tgts: list[tuple[str, list[float]]] = []
+    if (model is None) == (study is None):
+        raise KinrelError("model/study: give exactly one: a catalogue name or URDF (--model) or a study file (--study)")
+    if study is not None:
+        key = os.fspath(study)
+        if studies is None or key not in studies:
+            parsed = _study_text(study)
+            if studies is not None:
+                studies[key] = parsed
+        text, path, st = parsed if studies is None else studies[key]
+        robot_raw = st.raw.get("robot", {})
+        model_name = str(robot_raw.get("name") or robot_raw.get("urdf") or st.model.name)
+        kind = "study"
+        tgts = [(t.name, [float(v) for v in t.q]) for t in st.targets]
+    else:
+        model_name = _text(model, "model", limit=500)
+        if model_name.lower().endswith(".urdf"):
+            if not Path(model_name).is_file():
+                raise KinrelError(f"model: URDF file {model_name!r} not found")
+            kind, model_name = "urdf", str(Path(model_name).resolve())
+        else:
+            from kinrel.geometry import get_robot
+
+            get_robot(model_name)  # raises with the list of catalogue names
+            kind = "catalogue"
+    return {"serial": serial, "model": model_name, "model_kind": kind, "cell": cell, "commissioned": when,
+            "study_path": path, "study_toml": text, "targets": tgts}
+
+
+def _insert_robot(conn, values: Mapping) -> int:
+    from sqlalchemy import insert
+
+    row = {k: v for k, v in values.items() if k != "targets"}
+    rid = conn.execute(insert(robots).values(**row, created=_now())).inserted_primary_key[0]
+    if values["targets"]:
+        conn.execute(insert(targets), [{"robot_id": rid, "name": n, "q_rad": json.dumps(q)} for n, q in values["targets"]])
+    return int(rid)
+
+
+def _robot_summary(values: Mapping, rid: int) -> dict:
+    return {"serial": values["serial"], "id": rid, "model": values["model"], "model_kind": values["model_kind"],
+            "targets": [n for n, _ in values["targets"]]}
+
+
 def add_robot(engine, *, serial: str, commissioned, model: str | None = None, study=None, cell: str = "") -> dict:
     """Register a robot.
 
@@ -355,43 +409,80 @@ def add_robot(engine, *, serial: str, commissioned, model: str | None = None, st
     dict
         ``serial``, ``id``, ``model``, ``model_kind``, ``targets``.
     """
+    from sqlalchemy import select
+
+    values = _robot_values(serial=serial, commissioned=commissioned, model=model, study=study, cell=cell)
+    with _writer(engine) as conn, conn.begin():
+        if conn.execute(select(robots.c.id).where(robots.c.serial == values["serial"])).first() is not None:
+            raise Conflict(f"serial: a robot {values['serial']!r} is already in the fleet; serial numbers are unique")
+        rid = _insert_robot(conn, values)
+    return _robot_summary(values, rid)
+
+
+#: The stored columns that must agree for a robot row of a file to count as already present.
+_ROBOT_SAME = ("model", "model_kind", "cell", "commissioned", "study_toml")
+
+
+def import_robots(engine, path, *, model: str | None = None, study=None) -> ImportResult:
+    """Register the robots of a CSV file in one transaction.
+
+    Columns (header row, ``#`` comments): ``serial``, ``commissioned`` (ISO 8601 date),
+    optional ``cell``, and optional ``study`` (a study file) or ``model`` (catalogue name or
+    URDF) per row; a row without either takes the ``study``/``model`` argument. Relative
+    paths in the file are relative to the file's folder. A serial already in the fleet with
+    the same model, cell, commissioning date and study text is skipped; with different ones
+    the file is rejected, naming the line; the same file twice adds nothing.
+    """
     from sqlalchemy import insert, select
 
-    serial = _text(serial, "serial", limit=120)
-    if not serial or "/" in serial or not serial.isprintable():
-        raise KinrelError(f"serial: expected a printable serial number without '/', got {serial!r}")
-    when = parse_time(commissioned, "commissioned")[:10]
-    cell = _text(cell, "cell", limit=200)
-    text = path = None
-    tgts: list[tuple[str, list[float]]] = []
-    if (model is None) == (study is None):
-        raise KinrelError("model/study: give exactly one: a catalogue name or URDF (--model) or a study file (--study)")
-    if study is not None:
-        text, path, st = _study_text(study)
-        robot_raw = st.raw.get("robot", {})
-        model_name = str(robot_raw.get("name") or robot_raw.get("urdf") or st.model.name)
-        kind = "study"
-        tgts = [(t.name, [float(v) for v in t.q]) for t in st.targets]
-    else:
-        model_name = _text(model, "model", limit=500)
-        if model_name.lower().endswith(".urdf"):
-            if not Path(model_name).is_file():
-                raise KinrelError(f"model: URDF file {model_name!r} not found")
-            kind, model_name = "urdf", str(Path(model_name).resolve())
-        else:
-            from kinrel.geometry import get_robot
-
-            get_robot(model_name)  # raises with the list of catalogue names
-            kind = "catalogue"
+    where, digest, recs = _read_rows(path, "robots", None)
+    base = Path(os.fspath(path)).parent
+    studies: dict = {}
+    parsed, lines = [], {}
+    for ln, r in recs:
+        at = f"{where}: line {ln}"
+        if not r.get("commissioned"):
+            raise KinrelError(f"{at}: expected a 'commissioned' date (column commissioned), got {r.get('commissioned', '')!r}")
+        row_study, row_model = r.get("study") or None, r.get("model") or None
+        if row_study is None and row_model is None:
+            row_study, row_model = study, model
+        elif row_study is not None and not Path(row_study).is_absolute():
+            row_study = base / row_study
+        if row_model is not None and row_model.lower().endswith(".urdf") and not Path(row_model).is_absolute():
+            row_model = str(base / row_model)
+        try:
+            values = _robot_values(serial=r["serial"], commissioned=r["commissioned"], model=row_model, study=row_study,
+                                   cell=r.get("cell", ""), studies=studies)
+        except KinrelError as exc:
+            raise KinrelError(f"{at}: {exc}") from None
+        if values["serial"] in lines:
+            raise Conflict(f"{at}: serial {values['serial']!r} is already on line {lines[values['serial']]}; "
+                           "serial numbers are unique")
+        lines[values["serial"]] = ln
+        parsed.append((ln, values))
     with _writer(engine) as conn, conn.begin():
-        if conn.execute(select(robots.c.id).where(robots.c.serial == serial)).first() is not None:
-            raise Conflict(f"serial: a robot {serial!r} is already in the fleet; serial numbers are unique")
-        rid = conn.execute(insert(robots).values(serial=serial, model=model_name, model_kind=kind, cell=cell,
-                                                 commissioned=when, study_path=path, study_toml=text,
-                                                 created=_now())).inserted_primary_key[0]
-        if tgts:
-            conn.execute(insert(targets), [{"robot_id": rid, "name": n, "q_rad": json.dumps(q)} for n, q in tgts])
-    return {"serial": serial, "id": int(rid), "model": model_name, "model_kind": kind, "targets": [n for n, _ in tgts]}
+        if conn.execute(select(imports.c.id).where(imports.c.kind == "robots", imports.c.sha256 == digest)).first() is not None:
+            return ImportResult("robots", os.fspath(path), digest, len(parsed), 0, 0, True)
+        stored = {}
+        wanted = sorted(lines)
+        for i in range(0, len(wanted), 500):
+            q = select(robots.c.serial, *[robots.c[k] for k in _ROBOT_SAME]).where(robots.c.serial.in_(wanted[i:i + 500]))
+            stored.update({row.serial: row for row in conn.execute(q)})
+        added = skipped = 0
+        for ln, values in parsed:
+            prev = stored.get(values["serial"])
+            if prev is not None:
+                diff = [k for k in _ROBOT_SAME if getattr(prev, k) != values[k]]
+                if diff:
+                    raise Conflict(f"{where}: line {ln}: robot {values['serial']!r} is already in the fleet with a different "
+                                   f"{', '.join(diff)}; serial numbers are unique")
+                skipped += 1
+                continue
+            _insert_robot(conn, values)
+            added += 1
+        conn.execute(insert(imports).values(kind="robots", sha256=digest, filename=os.fspath(path)[-1000:], rows=added,
+                                            imported=_now()))
+    return ImportResult("robots", os.fspath(path), digest, len(parsed), added, skipped, False)
 
 
 def robot_serials(engine) -> list[str]:
@@ -529,8 +620,9 @@ def _import(engine, path, kind: str, parsed: list, where: str, digest: str, vali
         added, skipped, rows = validate(conn, per, {v: k for k, v in ids.items()}, where)
         iid = conn.execute(insert(imports).values(kind=kind, sha256=digest, filename=os.fspath(path)[-1000:],
                                                   rows=added, imported=_now())).inserted_primary_key[0]
-        for r in rows:
-            r["import_id"] = iid
+        if "import_id" in table.c:
+            for r in rows:
+                r["import_id"] = iid
         if rows:
             conn.execute(insert(table), rows)
     return ImportResult(kind, os.fspath(path), digest, len(parsed), added, skipped, False)
@@ -666,23 +758,66 @@ def post_failure(engine, serial: str, record: Mapping) -> dict:
     return {"serial": serial, "stored": bool(added), "hours": row["hours"]}
 
 
+def calibration_record(record: Mapping, where: str) -> dict:
+    """Validate one calibration ``{hours, date, reset?, gamma?, note?}`` into its stored row."""
+    for key in ("hours", "date"):
+        if record.get(key) in (None, ""):
+            raise KinrelError(f"{where}: expected a {key!r} value, got none")
+    reset = str(record.get("reset") or "total")
+    check_choice(reset, f"{where}: reset", _RESETS)
+    gamma = record.get("gamma")
+    if gamma in (None, ""):
+        gamma = None
+    else:
+        gamma = _number(gamma, f"{where}: gamma", positive=True)
+        if gamma > 1:
+            raise KinrelError(f"{where}: gamma: expected a reset factor in (0, 1], got {gamma:g}")
+    return {"hours": _number(record["hours"], f"{where}: hours"), "date": parse_time(record["date"], f"{where}: date"),
+            "reset": reset, "gamma": gamma, "note": _text(record.get("note") or "", f"{where}: note", limit=500)}
+
+
+def _insert_calibrations(conn, per_robot, serial_of, where, *, repeat_ok: bool = True) -> tuple[int, int, list[dict]]:
+    """New calibrations against the stored ones (robot and hours are the key): identical repeats
+    are skipped when ``repeat_ok``, different ones (or any repeat otherwise) conflict."""
+    from sqlalchemy import select
+
+    rows, skipped = [], 0
+    for rid, items in per_robot.items():
+        c = calibrations.c
+        stored = {r.hours: dict(r._mapping) for r in conn.execute(
+            select(c.hours, c.date, c.reset, c.gamma, c.note).where(c.robot_id == rid))}
+        for line, row in items:
+            prev = stored.get(row["hours"])
+            if prev is not None:
+                if repeat_ok and all(prev[k] == row[k] for k in ("date", "reset", "gamma", "note")):
+                    skipped += 1
+                    continue
+                at = f"line {line}: " if line is not None else ""
+                raise Conflict(f"{where}: {at}robot {serial_of[rid]!r} already has a calibration at {row['hours']:g} h")
+            stored[row["hours"]] = row
+            rows.append({"robot_id": rid, **row})
+    return len(rows), skipped, rows
+
+
+def import_calibrations(engine, path, *, serial: str | None = None) -> ImportResult:
+    """Import a CSV of calibrations in one transaction.
+
+    Columns: ``serial`` (or the argument), ``hours``, ``date`` (ISO 8601), optional ``reset``
+    (total or excess), ``gamma`` (measured reset factor in (0, 1]) and ``note``.
+    """
+    where, digest, recs = _read_rows(path, "calibrations", serial)
+    parsed = [(ln, r["serial"], calibration_record(r, f"{where}: line {ln}")) for ln, r in recs]
+    return _import(engine, path, "calibrations", parsed, where, digest, _insert_calibrations, calibrations)
+
+
 def add_calibration(engine, serial: str, *, hours: float, date, reset: str = "total", gamma: float | None = None,
                     note: str = "") -> dict:
     """Record a calibration: the degradation fit restarts from the checks after it."""
-    from sqlalchemy import insert, select
+    from sqlalchemy import insert
 
-    hours = _number(hours, "hours")
-    when = parse_time(date, "date")
-    check_choice(reset, "reset", _RESETS)
-    if gamma is not None:
-        gamma = _number(gamma, "gamma", positive=True)
-        if gamma > 1:
-            raise KinrelError(f"gamma: expected a reset factor in (0, 1], got {gamma:g}")
-    note = _text(note, "note", limit=500)
+    row = calibration_record({"hours": hours, "date": date, "reset": reset, "gamma": gamma, "note": note}, "calibration")
     with _writer(engine) as conn, conn.begin():
         rid = _robot_ids(conn, [serial], "calibration", lock=True)[serial]
-        if conn.execute(select(calibrations.c.id).where(calibrations.c.robot_id == rid,
-                                                        calibrations.c.hours == hours)).first() is not None:
-            raise Conflict(f"hours: robot {serial!r} already has a calibration at {hours:g} h")
-        conn.execute(insert(calibrations).values(robot_id=rid, hours=hours, date=when, reset=reset, gamma=gamma, note=note))
-    return {"serial": serial, "hours": hours, "date": when, "reset": reset, "gamma": gamma}
+        _insert_calibrations(conn, {rid: [(None, row)]}, {rid: serial}, "calibration", repeat_ok=False)
+        conn.execute(insert(calibrations).values(robot_id=rid, **row))
+    return {"serial": serial, "hours": row["hours"], "date": row["date"], "reset": row["reset"], "gamma": row["gamma"]}
