@@ -7,11 +7,18 @@ clients (httpx) post ``--checks`` checks in all (client i to robot i mod robots,
 increasing), each waiting for its answer before the next post, and stop when done. Then:
 every post answered 201, the database holds exactly the posted (robot, hours) pairs — nothing
 lost, nothing twice — and ``PRAGMA integrity_check`` passes (SQLite). Prints p50/p99/max
-latency, throughput, and, as the reference in the same run, the per-write time of
-:func:`kinrel.fleet.post_check` called directly (no HTTP) with the ratio.
+latency, throughput, the load average, and, as the reference in the same run, the per-write
+time of :func:`kinrel.fleet.post_check` called directly (no HTTP) with the ratio.
+
+The clients pool their connections and drop one idle for ``CLIENT_IDLE_S`` (httpx's default,
+5 s); the server keeps an idle connection ``kinrel serve --keep-alive`` seconds (default 120).
+With ``--keep-alive 5`` (uvicorn's own default, what ``kinrel serve`` used before) the two race:
+the client reuses a connection idle just under 5 s as the server closes it, the request is
+never read and the client gets a reset (httpx.ReadError). The clients do not retry: a post that
+fails fails the run.
 
 Run: .venv/bin/python benchmarks/bench_fleet_load.py [--backend sqlite|postgresql|both]
-     [--clients 50] [--checks 20000] [--robots 50]
+     [--clients 50] [--checks 20000] [--robots 50] [--keep-alive S] [--server-log LEVEL]
 """
 from __future__ import annotations
 
@@ -32,6 +39,7 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOKEN = "bench-token-" + uuid.uuid4().hex
+CLIENT_IDLE_S = 5.0  # httpx.Limits' default keepalive_expiry, given explicitly
 
 
 def _port() -> int:
@@ -69,13 +77,14 @@ async def _clients(url: str, n_clients: int, n_checks: int, n_robots: int):
     per = [n_checks // n_clients + (1 if i < n_checks % n_clients else 0) for i in range(n_clients)]
     lat, codes = [], {}
     t0 = dt.datetime(2025, 1, 1)
-    limits = httpx.Limits(max_connections=n_clients, max_keepalive_connections=n_clients)
+    limits = httpx.Limits(max_connections=n_clients, max_keepalive_connections=n_clients, keepalive_expiry=CLIENT_IDLE_S)
     async with httpx.AsyncClient(base_url=url, limits=limits, timeout=120,
                                  headers={"Authorization": f"Bearer {TOKEN}"}) as client:
         async def one(i):
             robot = f"L{i % n_robots:03d}"
             lane = i // n_robots  # clients sharing a robot interleave their hours
             lanes = -(-n_clients // n_robots)
+            answered = time.perf_counter()
             for k in range(per[i]):
                 h = (k * lanes + lane + 1) * 1.0
                 body = {"time": (t0 + dt.timedelta(hours=h)).isoformat(), "hours": h, "trace_mm2": 0.015 + 1e-7 * k}
@@ -83,10 +92,13 @@ async def _clients(url: str, n_clients: int, n_checks: int, n_robots: int):
                 try:
                     r = await client.post(f"/api/robots/{robot}/checks", json=body)
                 except httpx.HTTPError as exc:
-                    print(f"client {i}: post {k} failed after {len(lat)} answered posts in all, "
-                          f"{time.perf_counter() - t_start:.1f} s into the run: {type(exc).__name__}", file=sys.stderr)
+                    now = time.perf_counter()
+                    print(f"client {i}: post {k} failed after {len(lat)} answered posts in all, {now - t_start:.3f} s into "
+                          f"the run, {now - s:.3f} s after it was sent, {s - answered:.3f} s after this client's previous "
+                          f"answer: {exc!r} (cause {exc.__cause__!r})", file=sys.stderr, flush=True)
                     raise
-                lat.append(time.perf_counter() - s)
+                answered = time.perf_counter()
+                lat.append(answered - s)
                 codes[r.status_code] = codes.get(r.status_code, 0) + 1
                 if r.status_code != 201:
                     print("unexpected", r.status_code, r.text[:200], file=sys.stderr)
@@ -101,7 +113,8 @@ async def _clients(url: str, n_clients: int, n_checks: int, n_robots: int):
     return np.array(lat), codes, wall, expected
 
 
-def run(backend: str, n_clients: int, n_checks: int, n_robots: int) -> dict:
+def run(backend: str, n_clients: int, n_checks: int, n_robots: int, keep_alive: float | None = None,
+        server_log: str = "warning") -> dict:
     from sqlalchemy import select
 
     from kinrel.fleet import schema
@@ -125,8 +138,10 @@ def run(backend: str, n_clients: int, n_checks: int, n_robots: int) -> dict:
             port = _port()
             env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "KINREL_FLEET_TOKEN": TOKEN, "PYTHONFAULTHANDLER": "1"}
             log = open(pathlib.Path(folder) / "serve.log", "w+b")  # a file, not a pipe nobody drains
-            proc = subprocess.Popen([sys.executable, "-m", "kinrel.cli", "serve", "--db", db, "--port", str(port)],
-                                    env=env, stdout=log, stderr=log)
+            cmd = [sys.executable, "-m", "kinrel.cli", "serve", "--db", db, "--port", str(port), "--log-level", server_log]
+            if keep_alive is not None:
+                cmd += ["--keep-alive", str(keep_alive)]
+            proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=log)
             url = f"http://127.0.0.1:{port}"
             import httpx
 
@@ -155,7 +170,7 @@ def run(backend: str, n_clients: int, n_checks: int, n_robots: int) -> dict:
                    "p50_ms": 1e3 * float(np.percentile(lat, 50)), "p99_ms": 1e3 * float(np.percentile(lat, 99)),
                    "max_ms": 1e3 * float(lat.max()), "throughput_per_s": lat.size / wall, "wall_s": wall,
                    "direct_ms": 1e3 * direct, "lost": len(expected - stored), "extra": len(stored - expected),
-                   "duplicates": len(rows) - len(stored), "integrity": integrity_check(eng)}
+                   "duplicates": len(rows) - len(stored), "integrity": integrity_check(eng), "load": os.getloadavg()}
             eng.dispose()
             return out
         finally:
@@ -168,10 +183,13 @@ def main() -> int:
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--checks", type=int, default=20000)
     ap.add_argument("--robots", type=int, default=50)
+    ap.add_argument("--keep-alive", type=float, default=None, metavar="S",
+                    help="the server's keep-alive timeout (default: kinrel serve's own)")
+    ap.add_argument("--server-log", default="warning", help="kinrel serve --log-level (the log is shown when a run fails)")
     a = ap.parse_args()
     ok = True
     for b in (["sqlite", "postgresql"] if a.backend == "both" else [a.backend]):
-        r = run(b, a.clients, a.checks, a.robots)
+        r = run(b, a.clients, a.checks, a.robots, a.keep_alive, a.server_log)
         good = r["codes"].get(201, 0) == r["posts"] == a.checks and r["lost"] == r["extra"] == r["duplicates"] == 0 \
             and r["integrity"] == "ok"
         ok &= good
@@ -179,7 +197,8 @@ def main() -> int:
               f"({r['throughput_per_s']:.0f}/s): p50 {r['p50_ms']:.1f} ms, p99 {r['p99_ms']:.1f} ms, max {r['max_ms']:.0f} ms; "
               f"direct store call {r['direct_ms']:.2f} ms (p50 / direct = {r['p50_ms'] / r['direct_ms']:.1f}); "
               f"lost {r['lost']}, extra {r['extra']}, duplicates {r['duplicates']}, integrity {r['integrity']}, "
-              f"codes {r['codes']} -> {'OK' if good else 'FAILED'}", flush=True)
+              f"codes {r['codes']}; load average {' '.join(f'{x:.1f}' for x in r['load'])} -> {'OK' if good else 'FAILED'}",
+              flush=True)
     return 0 if ok else 1
 
 

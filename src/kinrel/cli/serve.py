@@ -5,6 +5,11 @@ import os
 import sys
 
 TOKEN_ENV = "KINREL_FLEET_TOKEN"
+# How long an idle keep-alive connection stays open (s). It must exceed the idle time after which
+# clients drop a pooled connection themselves (httpx 5 s, aiohttp 15 s): a server that closes first
+# races the client's next request on that connection, which then sees a reset (httpx.ReadError).
+KEEP_ALIVE_S = 120.0
+_LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")
 
 
 def register(sub) -> None:
@@ -20,6 +25,12 @@ def register(sub) -> None:
     p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks a free one)")
     p.add_argument("--token-file", metavar="FILE", help=f"file holding the write token (else ${TOKEN_ENV})")
     p.add_argument("--max-body", type=int, default=65536, metavar="BYTES", help="largest request body (default 65536)")
+    p.add_argument("--keep-alive", type=float, default=KEEP_ALIVE_S, metavar="SECONDS",
+                   help=f"close a keep-alive connection idle this long (default {KEEP_ALIVE_S:g}; keep it above the "
+                   "clients' own idle timeout, see docs/fleet.md)")
+    p.add_argument("--log-level", default="warning", choices=_LOG_LEVELS,
+                   help="uvicorn's log level on stderr (default warning; info adds one access line a request, "
+                   "trace the connections opened and closed)")
     p.add_argument("--growth-limit", type=float, default=0.2, help="the paper's trigger (default 0.2 = 20 %%)")
     p.add_argument("--within-h", type=float, default=1000.0, help="the forecast trigger's horizon in hours (default 1000)")
     p.set_defaults(func=run)
@@ -51,11 +62,14 @@ def run(args) -> int:
         raise KinrelError(f"--port: expected 0..65535, got {args.port}")
     if args.max_body < 256:
         raise KinrelError(f"--max-body: expected at least 256 bytes, got {args.max_body}")
+    if not 0 < args.keep_alive < 86400:
+        raise KinrelError(f"--keep-alive: expected seconds in (0, 86400), got {args.keep_alive:g}")
     token = _token(args)
     app = create_app(args.db, token=token, max_body=args.max_body, growth_limit=args.growth_limit, within_h=args.within_h)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"kinrel serve: warning: listening on {args.host}, not only loopback", file=sys.stderr)
     print(f"kinrel serve: http://{args.host}:{args.port}/ ({'writes need the token' if token else 'read-only: no token'})",
           file=sys.stderr, flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning", access_log=False)
+    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level,
+                access_log=args.log_level in ("info", "debug", "trace"), timeout_keep_alive=args.keep_alive)
     return 0
