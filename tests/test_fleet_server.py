@@ -2,7 +2,8 @@
 
 On SQLite and PostgreSQL: pages and JSON read the fleet; posts need the token; bad input gets a
 4xx with a JSON reason and stores nothing; a SIGKILL of the server while clients post keeps
-exactly the acknowledged writes (plus at most the ones in flight).
+exactly the acknowledged writes (plus at most the ones in flight); the same post sent many times
+at once is stored once; an idle keep-alive connection outlives the client's own idle timeout.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import datetime
 import json
 import os
 import re
+import select
 import shutil
 import signal
 import socket
@@ -52,13 +54,13 @@ def _populate(db):
 
 
 class Server:
-    def __init__(self, db, tmp_path, max_body=4096, token=TOKEN):
+    def __init__(self, db, tmp_path, max_body=4096, token=TOKEN, extra=()):
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "KINREL_FLEET_TOKEN": token or ""}
         self.log = open(tmp_path / f"server-{self.port}.log", "w")
         self.proc = subprocess.Popen([sys.executable, "-m", "kinrel.cli", "serve", "--db", db, "--port", str(self.port),
-                                      "--max-body", str(max_body)], stdout=self.log, stderr=subprocess.STDOUT, env=env)
+                                      "--max-body", str(max_body), *extra], stdout=self.log, stderr=subprocess.STDOUT, env=env)
         deadline = time.time() + 120
         while time.time() < deadline:
             if self.proc.poll() is not None:
@@ -167,6 +169,95 @@ def test_posts_need_the_token_and_bad_input_is_a_4xx_with_nothing_stored(served)
     after = counts(eng)
     assert after["checks"] == before["checks"] + 1 and after["failures"] == before["failures"] + 1
     assert "J2 &lt;encoder&gt;" in httpx.get(srv.url + "/robots/SYN-0002", timeout=120).text
+
+
+def test_the_same_post_sent_at_once_by_many_clients_is_stored_once(served):
+    """A client that retries (its answer lost, or while the first try is still in flight) adds nothing."""
+    srv, eng, _ = served
+    last = httpx.get(srv.url + "/api/robots/SYN-0003", timeout=120).json()["checks"][-1]
+    body = {"time": "2031-06-01T12:00:00", "hours": last["hours"] + 50, "trace_mm2": 0.021}
+    before = counts(eng)
+    n = 8
+    gate, answers = threading.Barrier(n), [None] * n
+
+    def post(i):
+        with httpx.Client(timeout=120) as c:
+            gate.wait(timeout=60)
+            r = c.post(srv.url + "/api/robots/SYN-0003/checks", json=body, headers=AUTH)
+            answers[i] = (r.status_code, r.json().get("stored"))
+
+    threads = [threading.Thread(target=post, args=(i,)) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert sorted(answers) == [(200, False)] * (n - 1) + [(201, True)], answers
+    r = httpx.post(srv.url + "/api/robots/SYN-0003/checks", json=body, headers=AUTH, timeout=60)  # a later retry
+    assert r.status_code == 200 and r.json()["stored"] is False
+    after = counts(eng)
+    assert after["checks"] == before["checks"] + 1 and {k: v for k, v in after.items() if k != "checks"} == \
+        {k: v for k, v in before.items() if k != "checks"}
+    stored = [c for c in httpx.get(srv.url + "/api/robots/SYN-0003", timeout=120).json()["checks"] if c["hours"] == body["hours"]]
+    assert len(stored) == 1 and stored[0]["measure"] == pytest.approx(0.021)
+
+
+def _get(sock) -> int | None:
+    """GET /healthz on an open keep-alive connection: the status, or None when the server has closed it."""
+    sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+    buf = b""
+    while b"\r\n\r\n" not in buf:
+        part = sock.recv(65536)
+        if not part:
+            return None
+        buf += part
+    head, _, body = buf.partition(b"\r\n\r\n")
+    assert b"connection: close" not in head.lower()
+    size = int(re.search(rb"(?im)^content-length: *(\d+)", head).group(1))
+    while len(body) < size:
+        part = sock.recv(65536)
+        if not part:
+            return None
+        body += part
+    return int(head.split()[1])
+
+
+def _closed_by_server(sock) -> bool:
+    readable, _, _ = select.select([sock], [], [], 0)
+    return bool(readable) and sock.recv(1, socket.MSG_PEEK) == b""
+
+
+@pytest.mark.parametrize("db_url", ["sqlite"], indirect=True)
+def test_an_idle_connection_outlives_the_clients_own_idle_timeout(db_url, tmp_path):  # noqa: F811
+    """The server must not close a keep-alive connection that a client may still reuse: httpx drops
+    a pooled connection after ``keepalive_expiry`` idle seconds; a server closing first races the
+    client's next request, which is never read (the client sees a reset). With ``--keep-alive`` the
+    server closes an idle connection after that many seconds."""
+    from kinrel.fleet.store import init_db
+
+    init_db(db_url)
+    client_idle = httpx.Limits().keepalive_expiry  # httpx's default idle expiry of a pooled connection
+    assert client_idle is not None and client_idle > 0
+    srv = Server(db_url, tmp_path)
+    try:
+        with socket.create_connection(("127.0.0.1", srv.port), timeout=60) as sock:
+            assert _get(sock) == 200
+            time.sleep(client_idle + 1.0)
+            assert not _closed_by_server(sock)
+            assert _get(sock) == 200  # the same connection answers
+    finally:
+        srv.stop()
+    short = Server(db_url, tmp_path, extra=("--keep-alive", "1"))
+    try:
+        with socket.create_connection(("127.0.0.1", short.port), timeout=60) as sock:
+            assert _get(sock) == 200
+            time.sleep(0.2)
+            assert _get(sock) == 200  # idle 0.2 s < 1 s: kept
+            deadline = time.time() + 30
+            while not _closed_by_server(sock) and time.time() < deadline:
+                time.sleep(0.1)
+            assert _closed_by_server(sock)
+    finally:
+        short.stop()
 
 
 def test_a_server_without_token_is_read_only(db_url, tmp_path):  # noqa: F811
