@@ -260,6 +260,16 @@ def test_an_idle_connection_outlives_the_clients_own_idle_timeout(db_url, tmp_pa
         short.stop()
 
 
+@pytest.mark.parametrize("value", ["0", "-3", "nan"])
+def test_serve_refuses_a_keep_alive_that_is_not_positive(value, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    proc = subprocess.run([sys.executable, "-m", "kinrel.cli", "serve", "--db", str(tmp_path / "none.db"), "--keep-alive", value],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--keep-alive: expected seconds" in lines[0], proc.stderr
+
+
 def test_a_server_without_token_is_read_only(db_url, tmp_path):  # noqa: F811
     eng = _populate(db_url)
     srv = Server(db_url, tmp_path, token=None)
