@@ -6,7 +6,7 @@ import sys
 
 TOKEN_ENV = "KINREL_FLEET_TOKEN"
 # How long an idle keep-alive connection stays open (s). It must exceed the idle time after which
-# clients drop a pooled connection themselves (httpx 5 s, aiohttp 15 s): a server that closes first
+# clients drop a pooled connection themselves (httpx: 5 s): a server that closes first
 # races the client's next request on that connection, which then sees a reset (httpx.ReadError).
 KEEP_ALIVE_S = 120.0
 _LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")
@@ -30,7 +30,7 @@ def register(sub) -> None:
                    "clients' own idle timeout, see docs/fleet.md)")
     p.add_argument("--log-level", default="warning", choices=_LOG_LEVELS,
                    help="uvicorn's log level on stderr (default warning; info adds one access line a request, "
-                   "trace the connections opened and closed)")
+                   "trace also the connections opened and closed)")
     p.add_argument("--growth-limit", type=float, default=0.2, help="the paper's trigger (default 0.2 = 20 %%)")
     p.add_argument("--within-h", type=float, default=1000.0, help="the forecast trigger's horizon in hours (default 1000)")
     p.set_defaults(func=run)
