@@ -19,6 +19,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from kinrel._numba.trig import sincos, sincos_lanes
+
 # Every elementary is applied with the operations (in the order) of the elementary-by-
 # elementary product R <- R E, p <- p + R t: one pose in twelve scalars (registers), or
 # LANES poses at once in a (12, LANES) array (the batched FK); the cosine/sine of a rotation
@@ -37,8 +39,39 @@ def _const_trig(kinds, values, joints, plus_zero, cs, sn):
         kd = kinds[e]
         if 3 <= kd < 6 and joints[e] < 0:
             v = values[e] + 0.0 if plus_zero else values[e]
-            cs[e] = np.cos(v)
-            sn[e] = np.sin(v)
+            cs[e], sn[e] = sincos(v)
+
+
+@nb.njit(cache=True)
+def joint_rotations(kinds, joints):
+    """The elementaries (R,) that are rotations driven by a joint, in chain order: the angles
+    whose cosine and sine every pose needs (computed together, :func:`_pose_trig`)."""
+    R = 0
+    for e in range(kinds.shape[0]):
+        if 3 <= kinds[e] < 6 and joints[e] >= 0:
+            R += 1
+    rj = np.empty(R, np.int64)
+    R = 0
+    for e in range(kinds.shape[0]):
+        if 3 <= kinds[e] < 6 and joints[e] >= 0:
+            rj[R] = e
+            R += 1
+    return rj
+
+
+@nb.njit(cache=True)
+def _pose_trig(k, rj, values, joints, qm, X, C, S, cs, sn):
+    """cs[e], sn[e] = cos, sin of every joint-driven rotation e = rj[i] at pose k's angle
+    ``values[e] + qm[k, joints[e]]``, all R of them in one vectorised :func:`sincos_lanes`
+    (X, C, S (R,) scratch); the free rotations' entries (:func:`_const_trig`) stay."""
+    for i in range(rj.shape[0]):
+        e = rj[i]
+        X[i] = values[e] + qm[k, joints[e]]
+    sincos_lanes(X, C, S)
+    for i in range(rj.shape[0]):
+        e = rj[i]
+        cs[e] = C[i]
+        sn[e] = S[i]
 
 
 @nb.njit(cache=True, inline="always")
@@ -177,7 +210,8 @@ def _step(e, kinds, values, joints, cidx, consts, cs, sn, qm, k, plus_zero,
           r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
     """The pose (R row-major, p) times elementary e of the chain at the angles qm[k]: a
     joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
-    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); cs/sn from :func:`_const_trig`."""
+    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); a rotation's cosine and sine
+    are cs[e], sn[e] (:func:`_const_trig`, and :func:`_pose_trig` for pose k)."""
     kd = kinds[e]
     j = joints[e]
     if kd == 6:
@@ -186,20 +220,15 @@ def _step(e, kinds, values, joints, cidx, consts, cs, sn, qm, k, plus_zero,
         v = values[e] + qm[k, j] if j >= 0 else (values[e] + 0.0 if plus_zero else values[e])
         p0, p1, p2 = times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
         return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
-    if j >= 0:
-        v = values[e] + qm[k, j]
-        c = np.cos(v)
-        s = np.sin(v)
-    else:
-        c = cs[e]
-        s = sn[e]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(kd, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(kd, cs[e], sn[e], r00, r01, r02, r10, r11, r12, r20, r21, r22)
     return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
-    """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`."""
+def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, rj, X, C, S, qm, out):
+    """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`,
+    completed for the pose by :func:`_pose_trig` (rj, X, C, S as there)."""
+    _pose_trig(k, rj, values, joints, qm, X, C, S, cs, sn)
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
     for e in range(kinds.shape[0]):
         r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _step(
@@ -226,14 +255,24 @@ _BLOCK = 512  # poses per parallel work item of the FK kernel
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S):
+def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C, S, XL, CL, SL):
     """out[g0 .. g0 + LANES - 1] = FK of LANES poses at once (each lane the operations of
-    :func:`_fk_pose`): the joint angles' cos/sin first (the C library's, one pose after
-    the other), then every elementary as one short loop over the lanes, which the compiler
-    vectorises. P (12, LANES), C and S (LANES,) are scratch."""
+    :func:`_fk_pose`): the cosine and sine of every joint angle of every lane first, in one
+    vectorised :func:`sincos_lanes` over the (R, LANES) angles XL (into CL, SL), then every
+    elementary as one short loop over the lanes, which the compiler vectorises too.
+    P (12, LANES), C and S (LANES,), XL, CL, SL (R, LANES) are scratch; rj as :func:`_pose_trig`."""
     L = LANES
+    R = rj.shape[0]
+    for i in range(R):
+        e = rj[i]
+        j = joints[e]
+        v0 = values[e]
+        for l in range(L):
+            XL[i, l] = v0 + qm[g0 + l, j]
+    sincos_lanes(XL.reshape(R * L), CL.reshape(R * L), SL.reshape(R * L))
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
     lane_set(P, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+    i = 0
     for e in range(kinds.shape[0]):
         kd = kinds[e]
         j = joints[e]
@@ -251,16 +290,13 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S)
                 P[9, l] += v * P[kd, l]
                 P[10, l] += v * P[3 + kd, l]
                 P[11, l] += v * P[6 + kd, l]
+        elif j >= 0:
+            lane_rotate(P, kd, CL[i], SL[i])
+            i += 1
         else:
-            if j >= 0:
-                for l in range(L):
-                    v = values[e] + qm[g0 + l, j]
-                    C[l] = np.cos(v)
-                    S[l] = np.sin(v)
-            else:
-                for l in range(L):
-                    C[l] = cs[e]
-                    S[l] = sn[e]
+            for l in range(L):
+                C[l] = cs[e]
+                S[l] = sn[e]
             lane_rotate(P, kd, C, S)
     for l in range(L):
         k = g0 + l
@@ -283,17 +319,26 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S)
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, qm, out):
-    """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one."""
+def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs0, sn0, rj, qm, out):
+    """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one
+    (cs0/sn0 from :func:`_const_trig`, copied: the poses write their joints' entries)."""
+    cs = cs0.copy()
+    sn = sn0.copy()
+    R = rj.shape[0]
     P = np.empty((12, LANES))
     C = np.empty(LANES)
     S = np.empty(LANES)
+    W = np.empty((3, R))
     k = k0
-    while k + LANES <= k1:
-        _fk_lanes(k, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S)
-        k += LANES
+    if k + LANES <= k1:
+        XL = np.empty((R, LANES))
+        CL = np.empty((R, LANES))
+        SL = np.empty((R, LANES))
+        while k + LANES <= k1:
+            _fk_lanes(k, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C, S, XL, CL, SL)
+            k += LANES
     for kk in range(k, k1):
-        _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, qm, out)
+        _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, rj, W[0], W[1], W[2], qm, out)
 
 
 # The serial and parallel kernels are two functions around one inlined body rather than one
@@ -304,9 +349,10 @@ def fk_parallel(kinds, values, joints, cidx, consts, qm, out):
     cs = np.zeros(kinds.shape[0])
     sn = np.zeros(kinds.shape[0])
     _const_trig(kinds, values, joints, True, cs, sn)
+    rj = joint_rotations(kinds, joints)
     N = qm.shape[0]
     for b in nb.prange((N + _BLOCK - 1) // _BLOCK):
-        _fk_range(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, qm, out)
+        _fk_range(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, rj, qm, out)
 
 
 @nb.njit(cache=True)
@@ -314,28 +360,33 @@ def fk_serial(kinds, values, joints, cidx, consts, qm, out):
     cs = np.zeros(kinds.shape[0])
     sn = np.zeros(kinds.shape[0])
     _const_trig(kinds, values, joints, True, cs, sn)
-    _fk_range(0, qm.shape[0], kinds, values, joints, cidx, consts, cs, sn, qm, out)
+    _fk_range(0, qm.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), qm, out)
 
 
 @nb.njit(cache=True)
 def fk_poses(kinds, values, joints, cidx, consts, qm, out):
     """:func:`fk_serial` pose by pose, without lane groups: for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
-    cs = np.zeros(kinds.shape[0])
-    sn = np.zeros(kinds.shape[0])
+    E = kinds.shape[0]
+    cs = np.zeros(E)
+    sn = np.zeros(E)
     _const_trig(kinds, values, joints, True, cs, sn)
+    rj = joint_rotations(kinds, joints)
+    W = np.empty((3, rj.shape[0]))
     for k in range(qm.shape[0]):
-        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out)
+        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, rj, W[0], W[1], W[2], qm, out)
 
 
 @nb.njit(cache=True, inline="always")
-def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp):
+def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm, tool_frame, F, Jq, Jp):
     """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame.
 
     ``F`` (E, 12) is scratch: the frame (R row-major, p) before each elementary. Rotation
-    elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``).
+    elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``),
+    the joints' are written there for the pose by :func:`_pose_trig` (rj; W (3, R) scratch).
     """
     E = kinds.shape[0]
+    _pose_trig(k, rj, values, joints, qm, W[0], W[1], W[2], cs, sn)
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
     for e in range(E):
         F[e, 0] = r00
@@ -403,14 +454,18 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
 @nb.njit(cache=True, parallel=True)
 def jac_parallel(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp):
     E = kinds.shape[0]
-    cs = np.zeros(E)
-    sn = np.zeros(E)
-    _const_trig(kinds, values, joints, False, cs, sn)
+    cs0 = np.zeros(E)
+    sn0 = np.zeros(E)
+    _const_trig(kinds, values, joints, False, cs0, sn0)
+    rj = joint_rotations(kinds, joints)
     N = qm.shape[0]
     for b in nb.prange((N + _BLOCK - 1) // _BLOCK):
         F = np.empty((E, 12))
+        W = np.empty((3, rj.shape[0]))
+        cs = cs0.copy()  # the poses write their joints' entries
+        sn = sn0.copy()
         for k in range(b * _BLOCK, min(N, (b + 1) * _BLOCK)):
-            _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp)
+            _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm, tool_frame, F, Jq, Jp)
 
 
 @nb.njit(cache=True)
@@ -419,9 +474,11 @@ def jac_serial(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, 
     cs = np.zeros(E)
     sn = np.zeros(E)
     _const_trig(kinds, values, joints, False, cs, sn)
+    rj = joint_rotations(kinds, joints)
     F = np.empty((E, 12))
+    W = np.empty((3, rj.shape[0]))
     for k in range(qm.shape[0]):
-        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp)
+        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm, tool_frame, F, Jq, Jp)
 
 
 @nb.njit(cache=True)
