@@ -3,8 +3,8 @@ and the latency of one-pose calls (serial kernels: no thread pool is started bel
 ``kinematics.SERIAL_BELOW`` poses).
 
 Also where the kernel's time goes, on one thread (CPU time): the cosine and sine of the
-six joint angles per pose (the C library's, which fix the poses' bits) against the whole
-kernel.
+six joint angles per pose (kinrel._numba.trig.sincos_lanes, vectorised; the C library's
+np.cos/np.sin, which the kernel used before, for comparison) against the whole kernel.
 
 Run: .venv/bin/python benchmarks/bench_fk.py
 """
@@ -13,14 +13,15 @@ import time
 import numba
 import numpy as np
 
+from kinrel._numba.trig import sincos_lanes
 from kinrel.geometry import kinematics
-from kinrel.geometry.kinematics import SERIAL_BELOW, fk, jacobian
+from kinrel.geometry.kinematics import SERIAL_BELOW, fk, fk_checked, jacobian
 from kinrel.geometry.robots import get_robot
 
 
 @numba.njit(cache=True)
-def joint_sincos(values, joints, qm):
-    """cos and sin of every joint-driven elementary of every pose (the kernel's sincos work)."""
+def libm_sincos(values, joints, qm):
+    """cos and sin of every joint-driven elementary of every pose by the C library (the old kernel's trig)."""
     acc = 0.0
     for k in range(qm.shape[0]):
         for e in range(values.shape[0]):
@@ -74,26 +75,49 @@ def main():
     qm = rng.uniform(m.limits[:, 0], m.limits[:, 1], size=(N, 6))
     q = m.from_mechanical(qm)
     fk(m, q[:10])  # compile
+    fk(m, q[:SERIAL_BELOW])
     t_k, Tk = best_of(lambda: fk(m, q, limits="ignore"))
+    t_r, _ = best_of(lambda: fk(m, q))
+    t_c, _ = best_of(lambda: fk_checked(m, qm))
     t_n, Tn = best_of(lambda: numpy_dh_fk(m, qm), repeat=3)
     assert np.abs(Tk - Tn).max() < 1e-12
-    print(f"batched FK, FANUC LR Mate 200iD/7L, N = {N:,}")
-    print(f"  kinrel (numba chain kernel): {t_k:.3f} s  ({t_k / N * 1e9:.1f} ns/pose)")
-    print(f"  plain NumPy DH product     : {t_n:.3f} s  ({t_n / N * 1e9:.1f} ns/pose)")
-    print(f"  ratio NumPy / kinrel       : {t_n / t_k:.1f}x")
+    print(f"batched FK, FANUC LR Mate 200iD/7L, N = {N:,} ({numba.get_num_threads()} threads)")
+    print(f"  kinrel fk(q, limits='ignore'): {t_k:.3f} s  ({t_k / N * 1e9:.1f} ns/pose)")
+    print(f"  kinrel fk(q) (limits checked): {t_r:.3f} s  ({t_r / N * 1e9:.1f} ns/pose)")
+    print(f"  kinrel fk_checked(qm)        : {t_c:.3f} s  ({t_c / N * 1e9:.1f} ns/pose)")
+    print(f"  plain NumPy DH product       : {t_n:.3f} s  ({t_n / N * 1e9:.1f} ns/pose)")
+    print(f"  ratio NumPy / kinrel fk      : {t_n / t_k:.1f}x (limits checked {t_n / t_r:.1f}x, fk_checked {t_n / t_c:.1f}x)")
     ch = m.chain()
     sub = np.ascontiguousarray(qm[: N // 5])
     out = np.empty((sub.shape[0], 4, 4))
-    joint_sincos(ch.values, ch.joints, sub[:2])  # compile
-    t_ser = cpu_best(lambda: kinematics._fk_serial(ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, sub, out))
-    t_sc = cpu_best(lambda: joint_sincos(ch.values, ch.joints, sub))
+    ci, cv = kinematics._identity_rows(6)
+    angles = np.ascontiguousarray((ch.values[ch.joints >= 0] + sub[:, ch.joints[ch.joints >= 0]]).ravel())
+    C, S = np.empty_like(angles), np.empty_like(angles)
+    libm_sincos(ch.values, ch.joints, sub[:2])  # compile
+    sincos_lanes(angles[:8], C, S)
+    t_ser = cpu_best(lambda: kinematics._fk_serial(ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, sub, ci, cv,
+                                                   m.limits, 0, out))
+    t_sc = cpu_best(lambda: sincos_lanes(angles, C, S))
+    t_lm = cpu_best(lambda: libm_sincos(ch.values, ch.joints, sub))
     n_sc = int(np.sum(ch.joints >= 0))
-    print(f"  one thread (CPU time)      : kernel {t_ser / sub.shape[0] * 1e9:.1f} ns/pose, of which the {n_sc} joint"
-          f" sin/cos pairs alone {t_sc / sub.shape[0] * 1e9:.1f} ns/pose")
+    per = 1e9 / sub.shape[0]
+    print(f"  one thread (CPU time)        : kernel {t_ser * per:.1f} ns/pose, of which the {n_sc} joint sin/cos pairs"
+          f" {t_sc * per:.1f} ns/pose (the C library's np.cos/np.sin: {t_lm * per:.1f} ns/pose)")
     jacobian(m, q[0])  # compile
-    t_1, _ = best_of(lambda: fk(m, q[0]), repeat=200)
-    t_j, _ = best_of(lambda: jacobian(m, q[0]), repeat=200)
-    print(f"one pose (serial kernels below {SERIAL_BELOW} poses): fk {t_1 * 1e6:.1f} us, jacobian {t_j * 1e6:.1f} us per call")
+    t_1 = best_per_call(lambda: fk(m, q[0]))
+    t_j = best_per_call(lambda: jacobian(m, q[0]))
+    print(f"one pose (serial kernels below {SERIAL_BELOW} poses): fk {t_1 * 1e6:.2f} us, jacobian {t_j * 1e6:.2f} us per call")
+
+
+def best_per_call(f, calls=2000, repeat=7):
+    """Least mean wall time per call over ``repeat`` runs of ``calls`` calls."""
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(calls):
+            f()
+        ts.append((time.perf_counter() - t) / calls)
+    return min(ts)
 
 
 if __name__ == "__main__":

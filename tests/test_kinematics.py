@@ -300,19 +300,23 @@ def test_serial_and_parallel_kernels_agree_bitwise(name):
     m = get_robot(name)
     _, qm = random_q(m, np.random.default_rng(8), 1300)  # several FK work items, one partial
     ch = m.chain()
+    ci, cv = k._identity_rows(m.n)
     outs = []
-    for kernel in (k._fk_serial, k._fk_parallel):
+    for kernel in (k._fk_poses, k._fk_serial, k._fk_parallel):  # pose by pose, lane groups, threads
         out = np.empty((qm.shape[0], 4, 4))
-        kernel(ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, qm, out)
+        assert kernel(ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, qm, ci, cv, m.limits, 0, out)
         outs.append(out)
     np.testing.assert_array_equal(outs[0], outs[1])
+    np.testing.assert_array_equal(outs[0], outs[2])
+    np.testing.assert_array_equal(np.array([k.fk_checked(m, x) for x in qm[:70]]), outs[0][:70])  # one pose a call
     full = m._chain_full
     P = len(m.parameter_names)
     for tool_frame in (False, True):
         jac = []
         for kernel in (k._jac_serial, k._jac_parallel):
             Jq, Jp = np.zeros((qm.shape[0], 6, m.n)), np.zeros((qm.shape[0], 6, P))
-            kernel(full.kinds, full.values, full.joints, full.params, full.const_index, full.consts, qm, tool_frame, Jq, Jp)
+            assert kernel(full.kinds, full.values, full.joints, full.params, full.const_index, full.consts, qm, ci, cv, m.limits, 0,
+                          m.coupling, tool_frame, Jq, Jp)
             jac.append((Jq, Jp))
         np.testing.assert_array_equal(jac[0][0], jac[1][0])
         np.testing.assert_array_equal(jac[0][1], jac[1][1])
@@ -348,10 +352,10 @@ def test_public_functions_validate_joints_once(monkeypatch):
         return check(self, q, **kw)
 
     monkeypatch.setattr(RobotModel, "check_joints", counting)
-    for name in ("_fk_small", "_jac_small"):
-        def validating(*args, _kernel=getattr(kinematics, name), _name=name):
+    for name, at in (("_fk_poses", -2), ("_fk_serial", -2), ("_jac_serial", -5)):  # at: the kernels' check
+        def validating(*args, _kernel=getattr(kinematics, name), _name=name, _at=at):
             ok = _kernel(*args)
-            if ok:  # a refused batch goes on to check_joints
+            if ok and args[_at] > 0:  # a refused batch goes on to check_joints; 0: mechanical angles, unchecked
                 calls.append(_name)
             return ok
 
@@ -369,20 +373,39 @@ def test_public_functions_validate_joints_once(monkeypatch):
         assert len(calls) == n, calls
 
 
-def test_small_batches_validate_as_the_general_path():
-    """The validating one-dispatch kernels of small batches accept, warn and refuse exactly
-    what check_joints does, and compute what the general path computes, bit for bit."""
+@pytest.mark.parametrize("name", ["fanuc_lrmate200id7l", "ur5e", "coupled"])
+def test_validating_kernels_as_the_general_path(name):
+    """The kernels that validate as they compute (one compiled call, any batch size) accept, warn
+    and refuse exactly what check_joints does, and compute what the general path (check_joints,
+    to_mechanical, the kernels on mechanical angles) computes, bit for bit; also for a coupling
+    the kernels do not apply themselves ("coupled": q @ coupling.T first)."""
     import warnings
 
     from kinrel import KinrelWarning
     from kinrel.geometry import kinematics
 
-    m = get_robot("fanuc_lrmate200id7l")
+    if name == "coupled":
+        m0 = get_robot("fanuc_lrmate200id7l")
+        C = np.eye(6)
+        C[2, 1], C[5, 3], C[5, 4] = 0.5, 1.0, -1.0  # a coefficient not +-1, a row of three
+        m = RobotModel("coupled", "dh", a=m0.a, d=m0.d, alpha=m0.alpha, offset=m0.offset, limits=m0.limits, coupling=C)
+        assert kinematics._plan(m).rows is None
+    else:
+        m = get_robot(name)
+        assert kinematics._plan(m).rows is not None
     q, _ = random_q(m, np.random.default_rng(11), 5)
-    big = np.broadcast_to(q[0], (kinematics.SERIAL_BELOW, 6))  # the general path (check_joints)
+    for N in (1, kinematics.SERIAL_BELOW - 1, kinematics.SERIAL_BELOW):
+        qs = np.broadcast_to(q[0], (N, 6)) if N > 1 else q[0]
+        qm = kinematics._mechanical(m, qs, "raise")
+        np.testing.assert_array_equal(fk(m, qs), kinematics.fk_checked(m, qm))
+        Jq, Jp = kinematics.jacobians_checked(m, qm, tool_frame=False)
+        np.testing.assert_array_equal(jacobian(m, qs), Jq)
+        np.testing.assert_array_equal(parameter_jacobian(m, qs, frame="world"), Jp)
     for f in (fk, jacobian, parameter_jacobian):
-        np.testing.assert_array_equal(f(m, q[0]), f(m, big)[0])
-        np.testing.assert_array_equal(f(m, q), np.array([f(m, big[:1].copy() * 0 + x)[0] for x in q]))
+        np.testing.assert_array_equal(f(m, q), np.array([f(m, x) for x in q]))
+    if name != "fanuc_lrmate200id7l":
+        return
+    big = np.broadcast_to(q[0], (kinematics.SERIAL_BELOW, 6))
     outside = q[0].copy()
     outside[0] = m.limits[0, 1] + 0.1  # J1 mechanical = J1 user
     with pytest.raises(KinrelError, match="J1"):

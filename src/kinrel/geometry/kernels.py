@@ -6,13 +6,18 @@ The chain operations (one pose in twelve scalars: :func:`times_const`, :func:`ti
 p <- p + R t elementary by elementary, in one order; the FK and Jacobian kernels here and
 the Monte Carlo kernels (:mod:`kinrel.reliability.montecarlo.kernels`) are written with
 them, so a pose has the same bits whichever computes it. The kernels take a chain's arrays
-(:class:`~kinrel.geometry.model.Chain`) and already-checked mechanical angles; their Python
-entry points are in :mod:`kinrel.geometry.kinematics`.
+(:class:`~kinrel.geometry.model.Chain`) and joint angles (below); their Python entry points
+are in :mod:`kinrel.geometry.kinematics`.
 
-* :func:`fk_serial`, :func:`fk_parallel` — batched FK (lane groups, one pose at a time for
-  the rest); :func:`fk_small` validates a small batch as it computes.
-* :func:`jac_serial`, :func:`jac_parallel`, :func:`jac_small` — the geometric and the
-  parameter Jacobian (exact, on the chain).
+* :func:`fk_serial`, :func:`fk_parallel`, :func:`fk_poses` — batched FK (lane groups, one pose
+  at a time for the rest; :func:`fk_poses` one pose at a time only);
+* :func:`jac_serial`, :func:`jac_parallel` — the geometric and the parameter Jacobian (exact,
+  on the chain).
+
+Each kernel takes joint angles with the coupling rows of :func:`coupling_rows` (the identity for
+mechanical angles) and converts and checks them as it computes (one compiled call validates and
+computes a small batch: the one-pose latency); the cosines and sines of the joints come from
+:func:`kinrel._numba.trig.sincos_lanes`, all joints of a pose or a lane group in one vectorised loop.
 """
 from __future__ import annotations
 
@@ -45,7 +50,7 @@ def _const_trig(kinds, values, joints, plus_zero, cs, sn):
 @nb.njit(cache=True)
 def joint_rotations(kinds, joints):
     """The elementaries (R,) that are rotations driven by a joint, in chain order: the angles
-    whose cosine and sine every pose needs (computed together, :func:`_pose_trig`)."""
+    whose cosines and sines a lane group computes together (:func:`_fk_lanes`)."""
     R = 0
     for e in range(kinds.shape[0]):
         if 3 <= kinds[e] < 6 and joints[e] >= 0:
@@ -57,21 +62,6 @@ def joint_rotations(kinds, joints):
             rj[R] = e
             R += 1
     return rj
-
-
-@nb.njit(cache=True)
-def _pose_trig(k, rj, values, joints, qm, X, C, S, cs, sn):
-    """cs[e], sn[e] = cos, sin of every joint-driven rotation e = rj[i] at pose k's angle
-    ``values[e] + qm[k, joints[e]]``, all R of them in one vectorised :func:`sincos_lanes`
-    (X, C, S (R,) scratch); the free rotations' entries (:func:`_const_trig`) stay."""
-    for i in range(rj.shape[0]):
-        e = rj[i]
-        X[i] = values[e] + qm[k, joints[e]]
-    sincos_lanes(X, C, S)
-    for i in range(rj.shape[0]):
-        e = rj[i]
-        cs[e] = C[i]
-        sn[e] = S[i]
 
 
 @nb.njit(cache=True, inline="always")
@@ -132,14 +122,24 @@ def _const_entries(consts, ci):
 
 
 @nb.njit(cache=True, inline="always")
-def times_const(consts, ci, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
-    """(R C_R, p + R C_t): the pose (R row-major, p) times the constant ``consts[ci]`` (4, 4)."""
-    c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2 = _const_entries(consts, ci)
+def times_entries(c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2,
+                  r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
+    """(R C_R, p + R C_t): the pose (R row-major, p) times the constant of rotation entries
+    c00 .. c22 (row-major) and translation t0, t1, t2 (scalars only: no array reaches an inlined
+    call in a loop, whose reference counting would cost more than the arithmetic)."""
     return (r00 * c00 + r01 * c10 + r02 * c20, r00 * c01 + r01 * c11 + r02 * c21, r00 * c02 + r01 * c12 + r02 * c22,
             r10 * c00 + r11 * c10 + r12 * c20, r10 * c01 + r11 * c11 + r12 * c21, r10 * c02 + r11 * c12 + r12 * c22,
             r20 * c00 + r21 * c10 + r22 * c20, r20 * c01 + r21 * c11 + r22 * c21, r20 * c02 + r21 * c12 + r22 * c22,
             p0 + (r00 * t0 + r01 * t1 + r02 * t2), p1 + (r10 * t0 + r11 * t1 + r12 * t2),
             p2 + (r20 * t0 + r21 * t1 + r22 * t2))
+
+
+@nb.njit(cache=True, inline="always")
+def times_const(consts, ci, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
+    """(R C_R, p + R C_t): the pose (R row-major, p) times the constant ``consts[ci]`` (4, 4)."""
+    c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2 = _const_entries(consts, ci)
+    return times_entries(c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2,
+                         r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
 
 
 @nb.njit(cache=True, inline="always")
@@ -206,33 +206,58 @@ def lane_rotate(P, kd, C, S):
 
 
 @nb.njit(cache=True, inline="always")
-def _step(e, kinds, values, joints, cidx, consts, cs, sn, qm, k, plus_zero,
-          r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
-    """The pose (R row-major, p) times elementary e of the chain at the angles qm[k]: a
-    joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
-    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); a rotation's cosine and sine
-    are cs[e], sn[e] (:func:`_const_trig`, and :func:`_pose_trig` for pose k)."""
-    kd = kinds[e]
-    j = joints[e]
-    if kd == 6:
-        return times_const(consts, cidx[e], r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
-    if kd < 3:
-        v = values[e] + qm[k, j] if j >= 0 else (values[e] + 0.0 if plus_zero else values[e])
-        p0, p1, p2 = times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
-        return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(kd, cs[e], sn[e], r00, r01, r02, r10, r11, r12, r20, r21, r22)
+def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, store):
+    """The pose (R row-major, p) of pose ``k`` (mechanical angles qm[k]), elementary by elementary:
+    a joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
+    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); a free rotation's cosine and sine
+    are cs[e], sn[e] (:func:`_const_trig`), a joint's :func:`sincos`. With ``store``, F[e] (12,)
+    is the frame before elementary e.
+
+    The arrays are read here, in the loop, and only scalars go to the inlined chain operations:
+    an array passed to an inlined call in the loop cost reference counting (atomic operations)
+    at every elementary, some fifty times the arithmetic.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
+    for e in range(kinds.shape[0]):
+        if store:
+            F[e, 0] = r00
+            F[e, 1] = r01
+            F[e, 2] = r02
+            F[e, 3] = r10
+            F[e, 4] = r11
+            F[e, 5] = r12
+            F[e, 6] = r20
+            F[e, 7] = r21
+            F[e, 8] = r22
+            F[e, 9] = p0
+            F[e, 10] = p1
+            F[e, 11] = p2
+        kd = kinds[e]
+        j = joints[e]
+        if kd == 6:
+            ci = cidx[e]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = times_entries(
+                consts[ci, 0, 0], consts[ci, 0, 1], consts[ci, 0, 2], consts[ci, 1, 0], consts[ci, 1, 1], consts[ci, 1, 2],
+                consts[ci, 2, 0], consts[ci, 2, 1], consts[ci, 2, 2], consts[ci, 0, 3], consts[ci, 1, 3], consts[ci, 2, 3],
+                r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+        elif kd < 3:
+            v = values[e] + qm[k, j] if j >= 0 else (values[e] + 0.0 if plus_zero else values[e])
+            p0, p1, p2 = times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+        else:
+            if j >= 0:
+                c, s = sincos(values[e] + qm[k, j])
+            else:
+                c = cs[e]
+                s = sn[e]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(kd, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22)
     return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, rj, X, C, S, qm, out):
-    """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`,
-    completed for the pose by :func:`_pose_trig` (rj, X, C, S as there)."""
-    _pose_trig(k, rj, values, joints, qm, X, C, S, cs, sn)
-    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
-    for e in range(kinds.shape[0]):
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _step(
-            e, kinds, values, joints, cidx, consts, cs, sn, qm, k, True, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
+    """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, True, out[k], False)
     out[k, 0, 0] = r00
     out[k, 0, 1] = r01
     out[k, 0, 2] = r02
@@ -260,7 +285,7 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C
     :func:`_fk_pose`): the cosine and sine of every joint angle of every lane first, in one
     vectorised :func:`sincos_lanes` over the (R, LANES) angles XL (into CL, SL), then every
     elementary as one short loop over the lanes, which the compiler vectorises too.
-    P (12, LANES), C and S (LANES,), XL, CL, SL (R, LANES) are scratch; rj as :func:`_pose_trig`."""
+    P (12, LANES), C and S (LANES,), XL, CL, SL (R, LANES) are scratch; rj from :func:`joint_rotations`."""
     L = LANES
     R = rj.shape[0]
     for i in range(R):
@@ -319,16 +344,13 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs0, sn0, rj, qm, out):
+def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
     """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one
-    (cs0/sn0 from :func:`_const_trig`, copied: the poses write their joints' entries)."""
-    cs = cs0.copy()
-    sn = sn0.copy()
+    (cs/sn from :func:`_const_trig`, rj from :func:`joint_rotations`)."""
     R = rj.shape[0]
     P = np.empty((12, LANES))
     C = np.empty(LANES)
     S = np.empty(LANES)
-    W = np.empty((3, R))
     k = k0
     if k + LANES <= k1:
         XL = np.empty((R, LANES))
@@ -338,71 +360,136 @@ def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs0, sn0, rj, qm, out
             _fk_lanes(k, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C, S, XL, CL, SL)
             k += LANES
     for kk in range(k, k1):
-        _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, rj, W[0], W[1], W[2], qm, out)
+        _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, qm, out)
+
+
+@nb.njit(cache=True, inline="always")
+def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+    """Qb[k - k0] = the mechanical angles of the joint angles q[k], k0 <= k < k1, by the coupling's
+    rows: ``Qb[., j] = q[., ci[j, 0]] cv[j, 0] (+ q[., ci[j, 1]] cv[j, 1] when ci[j, 1] >= 0)``.
+
+    With coefficients +-1 (:func:`coupling_rows`) that is the product ``q @ coupling.T`` to the
+    bit (one rounding, in any order); the identity rows copy mechanical angles. False (stop) at
+    the first pose that :meth:`RobotModel.check_joints` would not take without a word: with
+    ``check >= 1`` a joint angle that is not finite, with ``check == 2`` also a mechanical angle
+    outside ``limits`` (n, 2) by more than 1e-12.
+    """
+    n = Qb.shape[1]
+    for k in range(k0, k1):
+        if check >= 1:
+            for j in range(q.shape[1]):
+                if not np.isfinite(q[k, j]):
+                    return False
+        for j in range(n):
+            v = q[k, ci[j, 0]] * cv[j, 0]
+            i1 = ci[j, 1]
+            if i1 >= 0:
+                v += q[k, i1] * cv[j, 1]
+            if check == 2 and (v < limits[j, 0] - 1e-12 or v > limits[j, 1] + 1e-12):
+                return False
+            Qb[k - k0, j] = v
+    return True
+
+
+@nb.njit(cache=True)
+def coupling_rows(coupling):
+    """The rows (ci, cv) of :func:`_user_block` for a coupling (n, n) whose rows each have at most
+    two non-zero entries, all +-1 (the user-to-mechanical product is then exact); else the identity
+    (the caller converts first) and False."""
+    n = coupling.shape[0]
+    ci = np.full((n, 2), -1, np.int64)
+    cv = np.zeros((n, 2))
+    exact = True
+    for j in range(n):
+        m = 0
+        for i in range(n):
+            c = coupling[j, i]
+            if c != 0.0:
+                if m == 2 or abs(c) != 1.0:
+                    exact = False
+                else:
+                    ci[j, m] = i
+                    cv[j, m] = c
+                    m += 1
+        if m == 0:
+            exact = False
+    if not exact:
+        ci[:, :] = -1
+        for j in range(n):
+            ci[j, 0] = j
+            cv[j, 0] = 1.0
+            cv[j, 1] = 0.0
+    return ci, cv, exact
 
 
 # The serial and parallel kernels are two functions around one inlined body rather than one
 # function compiled twice: Numba's on-disk cache keys a function by its code, not by its
 # options, so two compilations of one function would share (and overwrite) one cache entry.
+# Each takes joint angles q (N, n) and the coupling rows (ci, cv) of :func:`_user_block`, converts
+# and checks them (``check``: 0 nothing, 1 finite, 2 finite and inside ``limits``) block by block
+# as it computes, and returns whether all passed (the caller then reports what did not).
 @nb.njit(cache=True, parallel=True)
-def fk_parallel(kinds, values, joints, cidx, consts, qm, out):
+def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
     cs = np.zeros(kinds.shape[0])
     sn = np.zeros(kinds.shape[0])
     _const_trig(kinds, values, joints, True, cs, sn)
     rj = joint_rotations(kinds, joints)
-    N = qm.shape[0]
-    for b in nb.prange((N + _BLOCK - 1) // _BLOCK):
-        _fk_range(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, rj, qm, out)
+    N = q.shape[0]
+    n = ci.shape[0]
+    nblk = (N + _BLOCK - 1) // _BLOCK
+    ok = np.ones(nblk, np.bool_)
+    for b in nb.prange(nblk):
+        k0 = b * _BLOCK
+        k1 = min(N, k0 + _BLOCK)
+        Qb = np.empty((k1 - k0, n))
+        if _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+            _fk_range(0, k1 - k0, kinds, values, joints, cidx, consts, cs, sn, rj, Qb, out[k0:k1])
+        else:
+            ok[b] = False
+    for b in range(nblk):
+        if not ok[b]:
+            return False
+    return True
 
 
 @nb.njit(cache=True)
-def fk_serial(kinds, values, joints, cidx, consts, qm, out):
+def fk_serial(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
     cs = np.zeros(kinds.shape[0])
     sn = np.zeros(kinds.shape[0])
     _const_trig(kinds, values, joints, True, cs, sn)
-    _fk_range(0, qm.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), qm, out)
+    Qb = np.empty((q.shape[0], ci.shape[0]))
+    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
+        return False
+    _fk_range(0, q.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), Qb, out)
+    return True
 
 
 @nb.njit(cache=True)
-def fk_poses(kinds, values, joints, cidx, consts, qm, out):
+def fk_poses(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
     """:func:`fk_serial` pose by pose, without lane groups: for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
     E = kinds.shape[0]
+    Qb = np.empty((q.shape[0], ci.shape[0]))
+    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
+        return False
     cs = np.zeros(E)
     sn = np.zeros(E)
     _const_trig(kinds, values, joints, True, cs, sn)
-    rj = joint_rotations(kinds, joints)
-    W = np.empty((3, rj.shape[0]))
-    for k in range(qm.shape[0]):
-        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, rj, W[0], W[1], W[2], qm, out)
+    for k in range(q.shape[0]):
+        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, Qb, out)
+    return True
 
 
 @nb.njit(cache=True, inline="always")
-def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm, tool_frame, F, Jq, Jp):
+def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp):
     """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame.
 
     ``F`` (E, 12) is scratch: the frame (R row-major, p) before each elementary. Rotation
-    elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``),
-    the joints' are written there for the pose by :func:`_pose_trig` (rj; W (3, R) scratch).
+    elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``).
     """
     E = kinds.shape[0]
-    _pose_trig(k, rj, values, joints, qm, W[0], W[1], W[2], cs, sn)
-    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
-    for e in range(E):
-        F[e, 0] = r00
-        F[e, 1] = r01
-        F[e, 2] = r02
-        F[e, 3] = r10
-        F[e, 4] = r11
-        F[e, 5] = r12
-        F[e, 6] = r20
-        F[e, 7] = r21
-        F[e, 8] = r22
-        F[e, 9] = p0
-        F[e, 10] = p1
-        F[e, 11] = p2
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _step(
-            e, kinds, values, joints, cidx, consts, cs, sn, qm, k, False, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, False, F, True)
     for e in range(E):
         kd = kinds[e]
         if kd == 6:
@@ -451,72 +538,68 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm,
             Jq[k, 5, c] += w2
 
 
+@nb.njit(cache=True, inline="always")
+def _jac_user(Jq, k, coupling, T):
+    """Jq[k] (6, n) <- Jq[k] @ coupling: the geometric Jacobian with respect to the user joints
+    (chain rule through q_mech = coupling @ q_user); T (n,) scratch."""
+    n = coupling.shape[0]
+    for r in range(6):
+        for j in range(n):
+            T[j] = Jq[k, r, j]
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                c = coupling[j, i]
+                if c != 0.0:
+                    acc += T[j] * c
+            Jq[k, r, i] = acc
+
+
 @nb.njit(cache=True, parallel=True)
-def jac_parallel(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp):
-    E = kinds.shape[0]
-    cs0 = np.zeros(E)
-    sn0 = np.zeros(E)
-    _const_trig(kinds, values, joints, False, cs0, sn0)
-    rj = joint_rotations(kinds, joints)
-    N = qm.shape[0]
-    for b in nb.prange((N + _BLOCK - 1) // _BLOCK):
-        F = np.empty((E, 12))
-        W = np.empty((3, rj.shape[0]))
-        cs = cs0.copy()  # the poses write their joints' entries
-        sn = sn0.copy()
-        for k in range(b * _BLOCK, min(N, (b + 1) * _BLOCK)):
-            _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm, tool_frame, F, Jq, Jp)
-
-
-@nb.njit(cache=True)
-def jac_serial(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp):
+def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
+    """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user joints."""
     E = kinds.shape[0]
     cs = np.zeros(E)
     sn = np.zeros(E)
     _const_trig(kinds, values, joints, False, cs, sn)
-    rj = joint_rotations(kinds, joints)
+    N = q.shape[0]
+    n = ci.shape[0]
+    nblk = (N + _BLOCK - 1) // _BLOCK
+    ok = np.ones(nblk, np.bool_)
+    for b in nb.prange(nblk):
+        k0 = b * _BLOCK
+        k1 = min(N, k0 + _BLOCK)
+        Qb = np.empty((k1 - k0, n))
+        if _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+            F = np.empty((E, 12))
+            T = np.empty(n)
+            Jqb = Jq[k0:k1]
+            Jpb = Jp[k0:k1]
+            for k in range(k1 - k0):
+                _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb)
+                _jac_user(Jqb, k, coupling, T)
+        else:
+            ok[b] = False
+    for b in range(nblk):
+        if not ok[b]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def jac_serial(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
+    """Both Jacobians of joint angles q (as :func:`fk_serial`); Jq with respect to the user joints."""
+    E = kinds.shape[0]
+    n = ci.shape[0]
+    Qb = np.empty((q.shape[0], n))
+    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
+        return False
+    cs = np.zeros(E)
+    sn = np.zeros(E)
+    _const_trig(kinds, values, joints, False, cs, sn)
     F = np.empty((E, 12))
-    W = np.empty((3, rj.shape[0]))
-    for k in range(qm.shape[0]):
-        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, rj, W, qm, tool_frame, F, Jq, Jp)
-
-
-@nb.njit(cache=True)
-def all_finite(x):
-    """Whether every entry of x (N, n) is finite."""
-    for k in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            if not np.isfinite(x[k, j]):
-                return False
-    return True
-
-
-@nb.njit(cache=True, inline="always")
-def _joints_ok(qm, limits, check):
-    """What :meth:`RobotModel.check_joints` accepts without a word of finite user angles:
-    without ``check`` all, with it mechanical values qm (N, n) inside ``limits`` (n, 2) to 1e-12."""
-    if check:
-        for k in range(qm.shape[0]):
-            for j in range(qm.shape[1]):
-                if qm[k, j] < limits[j, 0] - 1e-12 or qm[k, j] > limits[j, 1] + 1e-12:
-                    return False
-    return True
-
-
-@nb.njit(cache=True)
-def fk_small(qm, limits, check, kinds, values, joints, cidx, consts, out):
-    """:func:`fk_poses` at mechanical angles qm that :func:`_joints_ok` accepts (True);
-    False, nothing computed, otherwise (the caller then validates and reports)."""
-    if not _joints_ok(qm, limits, check):
-        return False
-    fk_poses(kinds, values, joints, cidx, consts, qm, out)
-    return True
-
-
-@nb.njit(cache=True)
-def jac_small(qm, limits, check, kinds, values, joints, params, cidx, consts, tool_frame, Jq, Jp):
-    """:func:`jac_serial` at mechanical angles qm that :func:`_joints_ok` accepts (as :func:`fk_small`)."""
-    if not _joints_ok(qm, limits, check):
-        return False
-    jac_serial(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp)
+    T = np.empty(n)
+    for k in range(q.shape[0]):
+        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jq, Jp)
+        _jac_user(Jq, k, coupling, T)
     return True

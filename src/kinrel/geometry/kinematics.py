@@ -32,7 +32,9 @@ microseconds). All give bitwise-identical results.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
@@ -42,14 +44,12 @@ from kinrel._core.display import summary
 from kinrel._core.validation import KinrelError, check_choice, check_positive
 from kinrel.geometry.fanuc import fanuc_structure
 from kinrel.geometry.kernels import LANES as _LANES
-from kinrel.geometry.kernels import all_finite as _all_finite
+from kinrel.geometry.kernels import coupling_rows as _coupling_rows
 from kinrel.geometry.kernels import fk_parallel as _fk_parallel
 from kinrel.geometry.kernels import fk_poses as _fk_poses
 from kinrel.geometry.kernels import fk_serial as _fk_serial
-from kinrel.geometry.kernels import fk_small as _fk_small
 from kinrel.geometry.kernels import jac_parallel as _jac_parallel
 from kinrel.geometry.kernels import jac_serial as _jac_serial
-from kinrel.geometry.kernels import jac_small as _jac_small
 from kinrel.geometry.model import Chain, RobotModel
 
 __all__ = [
@@ -85,6 +85,63 @@ def _jac_kernel(n_poses: int) -> Any:
     return _jac_serial if n_poses < SERIAL_BELOW else _jac_parallel
 
 
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """What the kernels take of a model, gathered once per model (:func:`_plan`).
+
+    ``fk``/``jac``: the arrays of the FK chain and of the full chain (parameter Jacobian);
+    ``rows``: the kernels' coupling rows (ci, cv) for user angles, or None when the coupling is
+    not one the kernels apply exactly (the caller then multiplies first); ``mech``: the identity
+    rows (mechanical angles).
+    """
+
+    n: int
+    n_params: int
+    fk: tuple
+    jac: tuple
+    rows: tuple | None
+    mech: tuple
+    coupling: np.ndarray
+    limits: np.ndarray
+
+
+_PLANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _plan(model: RobotModel) -> _Plan:
+    """The model's :class:`_Plan` (checks that it is a model)."""
+    try:
+        return _PLANS[model]
+    except KeyError:
+        pass
+    except TypeError:  # not weak-referenceable: not a model
+        _check_model(model)
+        raise
+    _check_model(model)
+    ch, full = model.chain(), model._chain_full
+    ci, cv, exact = _coupling_rows(np.ascontiguousarray(model.coupling))
+    mech = _identity_rows(model.n)
+    plan = _Plan(model.n, len(model.parameter_names), (ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts),
+                 (full.kinds, full.values, full.joints, full.params, full.const_index, full.consts),
+                 (ci, cv) if exact else None, mech, np.ascontiguousarray(model.coupling),
+                 np.ascontiguousarray(model.limits))
+    _PLANS[model] = plan
+    return plan
+
+
+#: The kernels' ``check`` for mechanical angles (nothing), for user angles by limits policy.
+_UNCHECKED = 0
+_CHECK_LIMITS = {"raise": 2, "warn": 2, "ignore": 1}
+_NO_LIMITS = np.zeros((0, 2))  # the kernels read the limits only when they check them
+
+
+@lru_cache(maxsize=None)
+def _identity_rows(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The kernels' coupling rows of mechanical angles (n joints)."""
+    ci, cv, _ = _coupling_rows(np.eye(n))
+    return ci, cv
+
+
 # --------------------------------------------------------------------------- checked entry points
 def _flat(model: RobotModel, qm: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     """Mechanical angles (..., n) as a C-contiguous (N, n) array, and the batch shape."""
@@ -94,7 +151,8 @@ def _flat(model: RobotModel, qm: np.ndarray) -> tuple[np.ndarray, tuple[int, ...
 def fk_chain(chain: Chain, qm: np.ndarray) -> np.ndarray:
     """FK of a compiled chain for mechanical joint angles (N, n) (C-contiguous float64) -> (N, 4, 4)."""
     out = np.empty((qm.shape[0], 4, 4))
-    _fk_kernel(qm.shape[0])(chain.kinds, chain.values, chain.joints, chain.const_index, chain.consts, qm, out)
+    _fk_kernel(qm.shape[0])(chain.kinds, chain.values, chain.joints, chain.const_index, chain.consts, qm,
+                            *_identity_rows(qm.shape[1]), _NO_LIMITS, _UNCHECKED, out)
     return out
 
 
@@ -112,8 +170,11 @@ def fk_checked(model: RobotModel, qm: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray, shape (..., 4, 4)
     """
+    plan = _plan(model)
     flat, batch = _flat(model, qm)
-    return fk_chain(model.chain(), flat).reshape(batch + (4, 4))
+    out = np.empty((flat.shape[0], 4, 4))
+    _fk_kernel(flat.shape[0])(*plan.fk, flat, *plan.mech, _NO_LIMITS, _UNCHECKED, out)
+    return out.reshape(batch + (4, 4))
 
 
 def jacobians_checked(model: RobotModel, qm: np.ndarray, *, tool_frame: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -134,32 +195,26 @@ def jacobians_checked(model: RobotModel, qm: np.ndarray, *, tool_frame: bool) ->
     Jp : numpy.ndarray, shape (..., 6, P)
         Parameter Jacobian (as :func:`parameter_jacobian`).
     """
+    plan = _plan(model)
     flat, batch = _flat(model, qm)
-    ch = model._chain_full
-    Jq, Jp = _jac_arrays(model, flat.shape[0])
-    _jac_kernel(flat.shape[0])(ch.kinds, ch.values, ch.joints, ch.params, ch.const_index, ch.consts, flat,
-                               tool_frame, Jq, Jp)
-    return _jac_user(model, Jq, Jp, batch)
+    return _jac_run(plan, flat, plan.mech, _UNCHECKED, tool_frame, batch)  # type: ignore[return-value]
 
 
-def _jac_arrays(model: RobotModel, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """The zeroed Jacobian outputs (N, 6, n) and (N, 6, P) of the kernels."""
-    return np.zeros((N, 6, model.n)), np.zeros((N, 6, len(model.parameter_names)))
-
-
-def _jac_user(model: RobotModel, Jq: np.ndarray, Jp: np.ndarray, batch: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """The kernels' Jacobians with respect to the user joints, in the batch shape."""
-    Jq = Jq @ model.coupling  # d/dq_user = d/dq_mech @ coupling
-    return Jq.reshape(batch + (6, model.n)), Jp.reshape(batch + (6, Jp.shape[-1]))
+def _jac_run(plan: _Plan, q: np.ndarray, rows: tuple, check: int, tool_frame: bool,
+             batch: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Both Jacobians of joint angles q (N, n) by the kernel (coupling rows ``rows``), in the batch
+    shape; None when the kernel's ``check`` refused them."""
+    N = q.shape[0]
+    Jq, Jp = np.zeros((N, 6, plan.n)), np.zeros((N, 6, plan.n_params))
+    if not _jac_kernel(N)(*plan.jac, q, *rows, plan.limits, check, plan.coupling, tool_frame, Jq, Jp):
+        return None
+    return Jq.reshape(batch + (6, plan.n)), Jp.reshape(batch + (6, plan.n_params))
 
 
 # --------------------------------------------------------------------------- API
 Limits = Literal["raise", "warn", "ignore"]
 Frame = Literal["world", "tool"]
 _FRAMES = {"world": False, "tool": True}
-
-
-_CHECK_LIMITS = {"raise": True, "warn": True, "ignore": False}
 
 
 def _check_model(model) -> None:
@@ -174,28 +229,38 @@ def _mechanical(model: RobotModel, q: ArrayLike, limits: Limits) -> np.ndarray:
     return model.to_mechanical(model.check_joints(q, limits=limits))
 
 
-def _small(model: RobotModel, q: ArrayLike, limits: Limits) -> tuple[np.ndarray, bool, tuple[int, ...]] | None:
-    """A batch of fewer than :data:`SERIAL_BELOW` finite poses for the validating kernels.
+def _user_rows(plan: _Plan, q: ArrayLike, limits: Limits) -> tuple[np.ndarray, tuple, int, tuple[int, ...]] | None:
+    """User joint angles for the validating kernels: (angles (N, n) C-contiguous float64, their
+    coupling rows, the kernels' check, the batch shape).
 
-    Returns the mechanical angles as a C-contiguous (N, n) float64 array (by the product of
-    :meth:`RobotModel.to_mechanical`), whether the limits are checked, and the batch shape;
-    None for anything else (a large batch, a wrong shape, an unknown policy, input that is
-    not finite numbers), which takes the general path, where :meth:`RobotModel.check_joints`
-    validates and reports.
+    The angles are q itself when the kernels apply the coupling (:func:`coupling_rows`), else
+    ``q @ coupling.T`` as :meth:`RobotModel.to_mechanical` (with the identity rows). None for
+    what the kernels do not take (a wrong shape, an unknown policy, input that is not real
+    numbers): the general path, where :meth:`RobotModel.check_joints` validates and reports.
     """
-    _check_model(model)
     check = _CHECK_LIMITS.get(limits) if isinstance(limits, str) else None
-    if check is None or np.iscomplexobj(q):
+    if check is None:
         return None
-    try:
-        qa = np.asarray(q, dtype=np.float64)
-    except (TypeError, ValueError):
+    if type(q) is np.ndarray:
+        qa = q
+    else:
+        try:
+            qa = np.asarray(q)
+        except (TypeError, ValueError):
+            return None
+    if qa.dtype != np.float64:
+        if qa.dtype.kind not in "biuf":  # complex, strings, objects: check_joints says what is wrong
+            return None
+        qa = qa.astype(np.float64)
+    n = plan.n
+    if qa.ndim == 0 or qa.shape[-1] != n:
         return None
-    n = model.n
-    if qa.ndim == 0 or qa.shape[-1] != n or qa.size >= SERIAL_BELOW * n or not _all_finite(qa.reshape(-1, n)):
-        return None
-    qm = qa @ model.coupling.T
-    return np.ascontiguousarray(qm.reshape(-1, n)), check, qa.shape[:-1]
+    flat = qa.reshape(-1, n)
+    if not flat.flags.c_contiguous:
+        flat = np.ascontiguousarray(flat)
+    if plan.rows is None:
+        return flat @ plan.coupling.T, plan.mech, check, qa.shape[:-1]
+    return flat, plan.rows, check, qa.shape[:-1]
 
 
 def fk(model: RobotModel, q: ArrayLike, *, limits: Limits = "raise") -> np.ndarray:
@@ -213,12 +278,12 @@ def fk(model: RobotModel, q: ArrayLike, *, limits: Limits = "raise") -> np.ndarr
     -------
     numpy.ndarray, shape (..., 4, 4)
     """
-    small = _small(model, q, limits)
-    if small is not None:  # one dispatch validates and computes (the one-pose latency)
-        qm, check, batch = small
-        ch = model.chain()
-        out = np.empty((qm.shape[0], 4, 4))
-        if _fk_small(qm, model.limits, check, ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, out):
+    plan = _plan(model)
+    user = _user_rows(plan, q, limits)
+    if user is not None:  # one compiled call converts, validates and computes
+        flat, rows, check, batch = user
+        out = np.empty((flat.shape[0], 4, 4))
+        if _fk_kernel(flat.shape[0])(*plan.fk, flat, *rows, plan.limits, check, out):
             return out.reshape(batch + (4, 4))
     return fk_checked(model, _mechanical(model, q, limits))
 
@@ -248,14 +313,13 @@ def _jacobians(model: RobotModel, q: ArrayLike, frame: Frame, limits: Limits) ->
     tool_frame = _FRAMES.get(frame) if isinstance(frame, str) else None
     if tool_frame is None:
         tool_frame = check_choice(frame, "frame", _FRAMES)  # raises: the valid names are in the table
-    small = _small(model, q, limits)
-    if small is not None:  # one dispatch validates and computes (the one-pose latency)
-        qm, check, batch = small
-        ch = model._chain_full
-        Jq, Jp = _jac_arrays(model, qm.shape[0])
-        if _jac_small(qm, model.limits, check, ch.kinds, ch.values, ch.joints, ch.params, ch.const_index, ch.consts,
-                      tool_frame, Jq, Jp):
-            return _jac_user(model, Jq, Jp, batch)
+    plan = _plan(model)
+    user = _user_rows(plan, q, limits)
+    if user is not None:  # one compiled call converts, validates and computes
+        flat, rows, check, batch = user
+        res = _jac_run(plan, flat, rows, check, tool_frame, batch)
+        if res is not None:
+            return res
     return jacobians_checked(model, _mechanical(model, q, limits), tool_frame=tool_frame)
 
 
