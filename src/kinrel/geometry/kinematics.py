@@ -26,9 +26,13 @@ Serial and parallel kernels
 Each kernel (:mod:`kinrel.geometry.kernels`) exists as a ``parallel=True`` and a serial
 twin around one inlined body; batches of fewer than :data:`SERIAL_BELOW` poses run the
 serial one (starting Numba's thread pool for one pose costs milliseconds under load, the
-pose itself microseconds), and :func:`fk`/:func:`jacobian` of such a batch validate the
-joints in the same compiled call (one dispatch: a one-pose ``fk`` takes a few
-microseconds). All give bitwise-identical results.
+pose itself microseconds). The kernels take the joint angles as given with the model's
+coupling (applied exactly inside when its rows have at most two entries +-1, as the FANUC
+J2/J3 coupling; otherwise ``q @ coupling.T`` first, as :meth:`RobotModel.to_mechanical`), so
+:func:`fk`/:func:`jacobian` of any batch convert, validate and compute in one compiled call
+(a one-pose ``fk`` takes a few microseconds); what the kernels refuse (not finite, outside
+the limits) goes to :meth:`RobotModel.check_joints`, which reports it. All give
+bitwise-identical results.
 """
 from __future__ import annotations
 
