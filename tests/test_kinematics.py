@@ -352,7 +352,7 @@ def test_public_functions_validate_joints_once(monkeypatch):
         return check(self, q, **kw)
 
     monkeypatch.setattr(RobotModel, "check_joints", counting)
-    for name, at in (("_fk_poses", -2), ("_fk_serial", -2), ("_jac_serial", -5)):  # at: the kernels' check
+    for name, at in (("_fk_poses", -2), ("_jac_serial", -5)):  # at: the kernels' check
         def validating(*args, _kernel=getattr(kinematics, name), _name=name, _at=at):
             ok = _kernel(*args)
             if ok and args[_at] > 0:  # a refused batch goes on to check_joints; 0: mechanical angles, unchecked

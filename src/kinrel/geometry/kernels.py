@@ -14,7 +14,7 @@ are in :mod:`kinrel.geometry.kinematics`.
 * :func:`jac_serial`, :func:`jac_parallel` — the geometric and the parameter Jacobian (exact,
   on the chain).
 
-Each kernel takes joint angles with the coupling rows of :func:`coupling_rows` (the identity for
+Each kernel takes joint angles with the coupling rows of :func:`_user_block` (the identity for
 mechanical angles) and converts and checks them as it computes (one compiled call validates and
 computes a small batch: the one-pose latency); the cosines and sines of the joints come from
 :func:`kinrel._numba.trig.sincos_lanes`, all joints of a pose or a lane group in one vectorised loop.
@@ -363,12 +363,12 @@ def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
         _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, qm, out)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
     """Qb[k - k0] = the mechanical angles of the joint angles q[k], k0 <= k < k1, by the coupling's
     rows: ``Qb[., j] = q[., ci[j, 0]] cv[j, 0] (+ q[., ci[j, 1]] cv[j, 1] when ci[j, 1] >= 0)``.
 
-    With coefficients +-1 (:func:`coupling_rows`) that is the product ``q @ coupling.T`` to the
+    With coefficients +-1 (:func:`kinrel.geometry.kinematics.coupling_rows`) that is the product ``q @ coupling.T`` to the
     bit (one rounding, in any order); the identity rows copy mechanical angles. False (stop) at
     the first pose that :meth:`RobotModel.check_joints` would not take without a word: with
     ``check >= 1`` a joint angle that is not finite, with ``check == 2`` also a mechanical angle
@@ -389,37 +389,6 @@ def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
                 return False
             Qb[k - k0, j] = v
     return True
-
-
-@nb.njit(cache=True)
-def coupling_rows(coupling):
-    """The rows (ci, cv) of :func:`_user_block` for a coupling (n, n) whose rows each have at most
-    two non-zero entries, all +-1 (the user-to-mechanical product is then exact); else the identity
-    (the caller converts first) and False."""
-    n = coupling.shape[0]
-    ci = np.full((n, 2), -1, np.int64)
-    cv = np.zeros((n, 2))
-    exact = True
-    for j in range(n):
-        m = 0
-        for i in range(n):
-            c = coupling[j, i]
-            if c != 0.0:
-                if m == 2 or abs(c) != 1.0:
-                    exact = False
-                else:
-                    ci[j, m] = i
-                    cv[j, m] = c
-                    m += 1
-        if m == 0:
-            exact = False
-    if not exact:
-        ci[:, :] = -1
-        for j in range(n):
-            ci[j, 0] = j
-            cv[j, 0] = 1.0
-            cv[j, 1] = 0.0
-    return ci, cv, exact
 
 
 # The serial and parallel kernels are two functions around one inlined body rather than one
@@ -538,21 +507,23 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
             Jq[k, 5, c] += w2
 
 
-@nb.njit(cache=True, inline="always")
-def _jac_user(Jq, k, coupling, T):
-    """Jq[k] (6, n) <- Jq[k] @ coupling: the geometric Jacobian with respect to the user joints
-    (chain rule through q_mech = coupling @ q_user); T (n,) scratch."""
+@nb.njit(cache=True)
+def _jac_user(Jq, coupling):
+    """Jq (N, 6, n) <- Jq @ coupling: the geometric Jacobians with respect to the user joints
+    (chain rule through q_mech = coupling @ q_user), the sum over the non-zero entries in order."""
     n = coupling.shape[0]
-    for r in range(6):
-        for j in range(n):
-            T[j] = Jq[k, r, j]
-        for i in range(n):
-            acc = 0.0
+    T = np.empty(n)
+    for k in range(Jq.shape[0]):
+        for r in range(6):
             for j in range(n):
-                c = coupling[j, i]
-                if c != 0.0:
-                    acc += T[j] * c
-            Jq[k, r, i] = acc
+                T[j] = Jq[k, r, j]
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    c = coupling[j, i]
+                    if c != 0.0:
+                        acc += T[j] * c
+                Jq[k, r, i] = acc
 
 
 @nb.njit(cache=True, parallel=True)
@@ -572,12 +543,11 @@ def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits,
         Qb = np.empty((k1 - k0, n))
         if _user_block(q, k0, k1, ci, cv, limits, check, Qb):
             F = np.empty((E, 12))
-            T = np.empty(n)
             Jqb = Jq[k0:k1]
             Jpb = Jp[k0:k1]
             for k in range(k1 - k0):
                 _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb)
-                _jac_user(Jqb, k, coupling, T)
+            _jac_user(Jqb, coupling)
         else:
             ok[b] = False
     for b in range(nblk):
@@ -598,8 +568,7 @@ def jac_serial(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, c
     sn = np.zeros(E)
     _const_trig(kinds, values, joints, False, cs, sn)
     F = np.empty((E, 12))
-    T = np.empty(n)
     for k in range(q.shape[0]):
         _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jq, Jp)
-        _jac_user(Jq, k, coupling, T)
+    _jac_user(Jq, coupling)
     return True

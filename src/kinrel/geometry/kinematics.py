@@ -48,7 +48,6 @@ from kinrel._core.display import summary
 from kinrel._core.validation import KinrelError, check_choice, check_positive
 from kinrel.geometry.fanuc import fanuc_structure
 from kinrel.geometry.kernels import LANES as _LANES
-from kinrel.geometry.kernels import coupling_rows as _coupling_rows
 from kinrel.geometry.kernels import fk_parallel as _fk_parallel
 from kinrel.geometry.kernels import fk_poses as _fk_poses
 from kinrel.geometry.kernels import fk_serial as _fk_serial
@@ -87,6 +86,24 @@ def _fk_kernel(n_poses: int) -> Any:
 def _jac_kernel(n_poses: int) -> Any:
     """The Jacobian kernel for a batch of ``n_poses`` (serial below :data:`SERIAL_BELOW`)."""
     return _jac_serial if n_poses < SERIAL_BELOW else _jac_parallel
+
+
+def _coupling_rows(coupling: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The kernels' coupling rows (ci, cv) (n, 2) for a coupling (n, n) whose rows each have one or
+    two non-zero entries, all +-1 (the user-to-mechanical product is then exact in any order: the
+    kernels apply it); else the identity rows (the caller multiplies first) and False."""
+    n = coupling.shape[0]
+    nz = coupling != 0.0
+    exact = bool(np.all(np.abs(coupling[nz]) == 1.0) and np.all((nz.sum(axis=1) >= 1) & (nz.sum(axis=1) <= 2)))
+    ci = np.full((n, 2), -1, np.int64)
+    cv = np.zeros((n, 2))
+    if not exact:
+        coupling = np.eye(n)
+    for j in range(n):
+        cols = np.flatnonzero(coupling[j])
+        ci[j, :cols.size] = cols
+        cv[j, :cols.size] = coupling[j, cols]
+    return ci, cv, exact
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,8 +303,10 @@ def fk(model: RobotModel, q: ArrayLike, *, limits: Limits = "raise") -> np.ndarr
     user = _user_rows(plan, q, limits)
     if user is not None:  # one compiled call converts, validates and computes
         flat, rows, check, batch = user
-        out = np.empty((flat.shape[0], 4, 4))
-        if _fk_kernel(flat.shape[0])(*plan.fk, flat, *rows, plan.limits, check, out):
+        N = flat.shape[0]
+        out = np.empty((N, 4, 4))
+        # below SERIAL_BELOW pose by pose: a first small call does not compile the lane code (seconds)
+        if (_fk_poses if N < SERIAL_BELOW else _fk_parallel)(*plan.fk, flat, *rows, plan.limits, check, out):
             return out.reshape(batch + (4, 4))
     return fk_checked(model, _mechanical(model, q, limits))
 
