@@ -510,8 +510,24 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
 @nb.njit(cache=True)
 def _jac_user(Jq, coupling):
     """Jq (N, 6, n) <- Jq @ coupling: the geometric Jacobians with respect to the user joints
-    (chain rule through q_mech = coupling @ q_user), the sum over the non-zero entries in order."""
+    (chain rule through q_mech = coupling @ q_user), each sum over the non-zero entries of a
+    column in order (nothing to do for the identity)."""
     n = coupling.shape[0]
+    nz = np.zeros(n, np.int64)  # column i: its non-zero rows rows[i, :nz[i]] and values
+    rows = np.empty((n, n), np.int64)
+    vals = np.empty((n, n))
+    identity = True
+    for i in range(n):
+        for j in range(n):
+            c = coupling[j, i]
+            if c != 0.0:
+                rows[i, nz[i]] = j
+                vals[i, nz[i]] = c
+                nz[i] += 1
+                if j != i or c != 1.0:
+                    identity = False
+    if identity:
+        return
     T = np.empty(n)
     for k in range(Jq.shape[0]):
         for r in range(6):
@@ -519,10 +535,8 @@ def _jac_user(Jq, coupling):
                 T[j] = Jq[k, r, j]
             for i in range(n):
                 acc = 0.0
-                for j in range(n):
-                    c = coupling[j, i]
-                    if c != 0.0:
-                        acc += T[j] * c
+                for t in range(nz[i]):
+                    acc += T[rows[i, t]] * vals[i, t]
                 Jq[k, r, i] = acc
 
 
