@@ -8,6 +8,7 @@ np.cos/np.sin, which the kernel used before, for comparison) against the whole k
 
 Run: .venv/bin/python benchmarks/bench_fk.py
 """
+import re
 import time
 
 import numba
@@ -30,6 +31,17 @@ def libm_sincos(values, joints, qm):
                 v = values[e] + qm[k, j]
                 acc += np.cos(v) + np.sin(v)
     return acc
+
+
+def vectorised():
+    """Evidence that sincos_lanes's loop is vectorised: packed double arithmetic in an uncached copy's machine code."""
+    f = numba.njit(sincos_lanes.py_func)  # Numba shows no machine code of a function loaded from its cache
+    x = np.zeros(8)
+    f(x, x.copy(), x.copy())
+    asm = f.inspect_asm(f.signatures[0])
+    packed = re.findall(r"\bv(?:mul|add|sub)pd\s[^\n]*%([yz])mm", asm)
+    fused = len(re.findall(r"\bvf(?:n?m)(?:add|sub)", asm))
+    return f"{packed.count('y')} ymm / {packed.count('z')} zmm packed mul/add/sub, {fused} fused multiply-adds"
 
 
 def cpu_best(f, repeat=5):
@@ -103,6 +115,7 @@ def main():
     per = 1e9 / sub.shape[0]
     print(f"  one thread (CPU time)        : kernel {t_ser * per:.1f} ns/pose, of which the {n_sc} joint sin/cos pairs"
           f" {t_sc * per:.1f} ns/pose (the C library's np.cos/np.sin: {t_lm * per:.1f} ns/pose)")
+    print(f"  sincos_lanes machine code     : {vectorised()}")
     jacobian(m, q[0])  # compile
     t_1 = best_per_call(lambda: fk(m, q[0]))
     t_j = best_per_call(lambda: jacobian(m, q[0]))

@@ -48,6 +48,24 @@ def _const_trig(kinds, values, joints, plus_zero, cs, sn):
 
 
 @nb.njit(cache=True)
+def _free_trig(kinds, values, joints, plus_zero):
+    """(cs, sn) (E,): :func:`_const_trig` of the chain (zero where no free rotation)."""
+    cs = np.zeros(kinds.shape[0])
+    sn = np.zeros(kinds.shape[0])
+    _const_trig(kinds, values, joints, plus_zero, cs, sn)
+    return cs, sn
+
+
+@nb.njit(cache=True)
+def _all_true(ok):
+    """Whether every entry of the bool array ok is True (the blocks' checks)."""
+    for b in range(ok.shape[0]):
+        if not ok[b]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
 def joint_rotations(kinds, joints):
     """The elementaries (R,) that are rotations driven by a joint, in chain order: the angles
     whose cosines and sines a lane group computes together (:func:`_fk_lanes`)."""
@@ -399,9 +417,7 @@ def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
 # as it computes, and returns whether all passed (the caller then reports what did not).
 @nb.njit(cache=True, parallel=True)
 def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
-    cs = np.zeros(kinds.shape[0])
-    sn = np.zeros(kinds.shape[0])
-    _const_trig(kinds, values, joints, True, cs, sn)
+    cs, sn = _free_trig(kinds, values, joints, True)
     rj = joint_rotations(kinds, joints)
     N = q.shape[0]
     n = ci.shape[0]
@@ -415,17 +431,12 @@ def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, o
             _fk_range(0, k1 - k0, kinds, values, joints, cidx, consts, cs, sn, rj, Qb, out[k0:k1])
         else:
             ok[b] = False
-    for b in range(nblk):
-        if not ok[b]:
-            return False
-    return True
+    return _all_true(ok)
 
 
 @nb.njit(cache=True)
 def fk_serial(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
-    cs = np.zeros(kinds.shape[0])
-    sn = np.zeros(kinds.shape[0])
-    _const_trig(kinds, values, joints, True, cs, sn)
+    cs, sn = _free_trig(kinds, values, joints, True)
     Qb = np.empty((q.shape[0], ci.shape[0]))
     if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
         return False
@@ -437,13 +448,10 @@ def fk_serial(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out
 def fk_poses(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
     """:func:`fk_serial` pose by pose, without lane groups: for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
-    E = kinds.shape[0]
     Qb = np.empty((q.shape[0], ci.shape[0]))
     if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
         return False
-    cs = np.zeros(E)
-    sn = np.zeros(E)
-    _const_trig(kinds, values, joints, True, cs, sn)
+    cs, sn = _free_trig(kinds, values, joints, True)
     for k in range(q.shape[0]):
         _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, Qb, out)
     return True
@@ -544,9 +552,7 @@ def _jac_user(Jq, coupling):
 def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
     """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user joints."""
     E = kinds.shape[0]
-    cs = np.zeros(E)
-    sn = np.zeros(E)
-    _const_trig(kinds, values, joints, False, cs, sn)
+    cs, sn = _free_trig(kinds, values, joints, False)
     N = q.shape[0]
     n = ci.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
@@ -564,10 +570,7 @@ def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits,
             _jac_user(Jqb, coupling)
         else:
             ok[b] = False
-    for b in range(nblk):
-        if not ok[b]:
-            return False
-    return True
+    return _all_true(ok)
 
 
 @nb.njit(cache=True)
@@ -578,9 +581,7 @@ def jac_serial(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, c
     Qb = np.empty((q.shape[0], n))
     if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
         return False
-    cs = np.zeros(E)
-    sn = np.zeros(E)
-    _const_trig(kinds, values, joints, False, cs, sn)
+    cs, sn = _free_trig(kinds, values, joints, False)
     F = np.empty((E, 12))
     for k in range(q.shape[0]):
         _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jq, Jp)
