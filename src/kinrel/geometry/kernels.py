@@ -409,9 +409,21 @@ def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
     return True
 
 
-# The serial and parallel kernels are two functions around one inlined body rather than one
-# function compiled twice: Numba's on-disk cache keys a function by its code, not by its
-# options, so two compilations of one function would share (and overwrite) one cache entry.
+@nb.njit(cache=True)
+def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+    """FK of poses k0 .. k1 - 1 of joint angles q (converted and checked by :func:`_user_block`;
+    False, nothing computed, if refused): one compiled copy of the lane code, which the serial
+    and the parallel kernel both call (inlined into each, it doubled their compile time)."""
+    Qb = np.empty((k1 - k0, ci.shape[0]))
+    if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+        return False
+    _fk_range(0, k1 - k0, kinds, values, joints, cidx, consts, cs, sn, rj, Qb, out[k0:k1])
+    return True
+
+
+# The serial and parallel kernels are two functions around one body rather than one function
+# compiled twice: Numba's on-disk cache keys a function by its code, not by its options, so two
+# compilations of one function would share (and overwrite) one cache entry.
 # Each takes joint angles q (N, n) and the coupling rows (ci, cv) of :func:`_user_block`, converts
 # and checks them (``check``: 0 nothing, 1 finite, 2 finite and inside ``limits``) block by block
 # as it computes, and returns whether all passed (the caller then reports what did not).
@@ -420,28 +432,19 @@ def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, o
     cs, sn = _free_trig(kinds, values, joints, True)
     rj = joint_rotations(kinds, joints)
     N = q.shape[0]
-    n = ci.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
     for b in nb.prange(nblk):
-        k0 = b * _BLOCK
-        k1 = min(N, k0 + _BLOCK)
-        Qb = np.empty((k1 - k0, n))
-        if _user_block(q, k0, k1, ci, cv, limits, check, Qb):
-            _fk_range(0, k1 - k0, kinds, values, joints, cidx, consts, cs, sn, rj, Qb, out[k0:k1])
-        else:
-            ok[b] = False
+        ok[b] = _fk_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv,
+                          limits, check, out)
     return _all_true(ok)
 
 
 @nb.njit(cache=True)
 def fk_serial(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
     cs, sn = _free_trig(kinds, values, joints, True)
-    Qb = np.empty((q.shape[0], ci.shape[0]))
-    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
-        return False
-    _fk_range(0, q.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), Qb, out)
-    return True
+    return _fk_block(0, q.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), q, ci, cv,
+                     limits, check, out)
 
 
 @nb.njit(cache=True)
@@ -548,42 +551,39 @@ def _jac_user(Jq, coupling):
                 Jq[k, r, i] = acc
 
 
+@nb.njit(cache=True)
+def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame,
+               Jq, Jp):
+    """Both Jacobians of poses k0 .. k1 - 1 of joint angles q (as :func:`_fk_block`), Jq with
+    respect to the user joints; one compiled copy for the serial and the parallel kernel."""
+    Qb = np.empty((k1 - k0, ci.shape[0]))
+    if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+        return False
+    F = np.empty((kinds.shape[0], 12))
+    Jqb = Jq[k0:k1]
+    Jpb = Jp[k0:k1]
+    for k in range(k1 - k0):
+        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb)
+    _jac_user(Jqb, coupling)
+    return True
+
+
 @nb.njit(cache=True, parallel=True)
 def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
     """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user joints."""
-    E = kinds.shape[0]
     cs, sn = _free_trig(kinds, values, joints, False)
     N = q.shape[0]
-    n = ci.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
     for b in nb.prange(nblk):
-        k0 = b * _BLOCK
-        k1 = min(N, k0 + _BLOCK)
-        Qb = np.empty((k1 - k0, n))
-        if _user_block(q, k0, k1, ci, cv, limits, check, Qb):
-            F = np.empty((E, 12))
-            Jqb = Jq[k0:k1]
-            Jpb = Jp[k0:k1]
-            for k in range(k1 - k0):
-                _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb)
-            _jac_user(Jqb, coupling)
-        else:
-            ok[b] = False
+        ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
+                           limits, check, coupling, tool_frame, Jq, Jp)
     return _all_true(ok)
 
 
 @nb.njit(cache=True)
 def jac_serial(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
     """Both Jacobians of joint angles q (as :func:`fk_serial`); Jq with respect to the user joints."""
-    E = kinds.shape[0]
-    n = ci.shape[0]
-    Qb = np.empty((q.shape[0], n))
-    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
-        return False
     cs, sn = _free_trig(kinds, values, joints, False)
-    F = np.empty((E, 12))
-    for k in range(q.shape[0]):
-        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jq, Jp)
-    _jac_user(Jq, coupling)
-    return True
+    return _jac_block(0, q.shape[0], kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling,
+                      tool_frame, Jq, Jp)
