@@ -6,18 +6,25 @@ The chain operations (one pose in twelve scalars: :func:`times_const`, :func:`ti
 p <- p + R t elementary by elementary, in one order; the FK and Jacobian kernels here and
 the Monte Carlo kernels (:mod:`kinrel.reliability.montecarlo.kernels`) are written with
 them, so a pose has the same bits whichever computes it. The kernels take a chain's arrays
-(:class:`~kinrel.geometry.model.Chain`) and already-checked mechanical angles; their Python
-entry points are in :mod:`kinrel.geometry.kinematics`.
+(:class:`~kinrel.geometry.model.Chain`) and joint angles (below); their Python entry points
+are in :mod:`kinrel.geometry.kinematics`.
 
-* :func:`fk_serial`, :func:`fk_parallel` — batched FK (lane groups, one pose at a time for
-  the rest); :func:`fk_small` validates a small batch as it computes.
-* :func:`jac_serial`, :func:`jac_parallel`, :func:`jac_small` — the geometric and the
-  parameter Jacobian (exact, on the chain).
+* :func:`fk_serial`, :func:`fk_parallel`, :func:`fk_poses` — batched FK (lane groups, one pose
+  at a time for the rest; :func:`fk_poses` one pose at a time only);
+* :func:`jac_serial`, :func:`jac_parallel` — the geometric and the parameter Jacobian (exact,
+  on the chain).
+
+Each kernel takes joint angles with the coupling rows of :func:`_user_block` (the identity for
+mechanical angles) and converts and checks them as it computes (one compiled call validates and
+computes a small batch: the one-pose latency); the cosines and sines of the joints come from
+:func:`kinrel._numba.trig.sincos_lanes`, all joints of a pose or a lane group in one vectorised loop.
 """
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
+
+from kinrel._numba.trig import sincos, sincos_lanes
 
 # Every elementary is applied with the operations (in the order) of the elementary-by-
 # elementary product R <- R E, p <- p + R t: one pose in twelve scalars (registers), or
@@ -37,8 +44,42 @@ def _const_trig(kinds, values, joints, plus_zero, cs, sn):
         kd = kinds[e]
         if 3 <= kd < 6 and joints[e] < 0:
             v = values[e] + 0.0 if plus_zero else values[e]
-            cs[e] = np.cos(v)
-            sn[e] = np.sin(v)
+            cs[e], sn[e] = sincos(v)
+
+
+@nb.njit(cache=True)
+def _free_trig(kinds, values, joints, plus_zero):
+    """(cs, sn) (E,): :func:`_const_trig` of the chain (zero where no free rotation)."""
+    cs = np.zeros(kinds.shape[0])
+    sn = np.zeros(kinds.shape[0])
+    _const_trig(kinds, values, joints, plus_zero, cs, sn)
+    return cs, sn
+
+
+@nb.njit(cache=True)
+def _all_true(ok):
+    """Whether every entry of the bool array ok is True (the blocks' checks)."""
+    for b in range(ok.shape[0]):
+        if not ok[b]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def joint_rotations(kinds, joints):
+    """The elementaries (R,) that are rotations driven by a joint, in chain order: the angles
+    whose cosines and sines a lane group computes together (:func:`_fk_lanes`)."""
+    R = 0
+    for e in range(kinds.shape[0]):
+        if 3 <= kinds[e] < 6 and joints[e] >= 0:
+            R += 1
+    rj = np.empty(R, np.int64)
+    R = 0
+    for e in range(kinds.shape[0]):
+        if 3 <= kinds[e] < 6 and joints[e] >= 0:
+            rj[R] = e
+            R += 1
+    return rj
 
 
 @nb.njit(cache=True, inline="always")
@@ -99,14 +140,24 @@ def _const_entries(consts, ci):
 
 
 @nb.njit(cache=True, inline="always")
-def times_const(consts, ci, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
-    """(R C_R, p + R C_t): the pose (R row-major, p) times the constant ``consts[ci]`` (4, 4)."""
-    c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2 = _const_entries(consts, ci)
+def times_entries(c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2,
+                  r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
+    """(R C_R, p + R C_t): the pose (R row-major, p) times the constant of rotation entries
+    c00 .. c22 (row-major) and translation t0, t1, t2 (scalars only: no array reaches an inlined
+    call in a loop, whose reference counting would cost more than the arithmetic)."""
     return (r00 * c00 + r01 * c10 + r02 * c20, r00 * c01 + r01 * c11 + r02 * c21, r00 * c02 + r01 * c12 + r02 * c22,
             r10 * c00 + r11 * c10 + r12 * c20, r10 * c01 + r11 * c11 + r12 * c21, r10 * c02 + r11 * c12 + r12 * c22,
             r20 * c00 + r21 * c10 + r22 * c20, r20 * c01 + r21 * c11 + r22 * c21, r20 * c02 + r21 * c12 + r22 * c22,
             p0 + (r00 * t0 + r01 * t1 + r02 * t2), p1 + (r10 * t0 + r11 * t1 + r12 * t2),
             p2 + (r20 * t0 + r21 * t1 + r22 * t2))
+
+
+@nb.njit(cache=True, inline="always")
+def times_const(consts, ci, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
+    """(R C_R, p + R C_t): the pose (R row-major, p) times the constant ``consts[ci]`` (4, 4)."""
+    c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2 = _const_entries(consts, ci)
+    return times_entries(c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2,
+                         r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
 
 
 @nb.njit(cache=True, inline="always")
@@ -173,37 +224,58 @@ def lane_rotate(P, kd, C, S):
 
 
 @nb.njit(cache=True, inline="always")
-def _step(e, kinds, values, joints, cidx, consts, cs, sn, qm, k, plus_zero,
-          r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
-    """The pose (R row-major, p) times elementary e of the chain at the angles qm[k]: a
-    joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
-    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); cs/sn from :func:`_const_trig`."""
-    kd = kinds[e]
-    j = joints[e]
-    if kd == 6:
-        return times_const(consts, cidx[e], r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
-    if kd < 3:
-        v = values[e] + qm[k, j] if j >= 0 else (values[e] + 0.0 if plus_zero else values[e])
-        p0, p1, p2 = times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
-        return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
-    if j >= 0:
-        v = values[e] + qm[k, j]
-        c = np.cos(v)
-        s = np.sin(v)
-    else:
-        c = cs[e]
-        s = sn[e]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(kd, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, store):
+    """The pose (R row-major, p) of pose ``k`` (mechanical angles qm[k]), elementary by elementary:
+    a joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
+    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); a free rotation's cosine and sine
+    are cs[e], sn[e] (:func:`_const_trig`), a joint's :func:`sincos`. With ``store``, F[e] (12,)
+    is the frame before elementary e.
+
+    The arrays are read here, in the loop, and only scalars go to the inlined chain operations:
+    an array passed to an inlined call in the loop cost reference counting (atomic operations)
+    at every elementary, some fifty times the arithmetic.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
+    for e in range(kinds.shape[0]):
+        if store:
+            F[e, 0] = r00
+            F[e, 1] = r01
+            F[e, 2] = r02
+            F[e, 3] = r10
+            F[e, 4] = r11
+            F[e, 5] = r12
+            F[e, 6] = r20
+            F[e, 7] = r21
+            F[e, 8] = r22
+            F[e, 9] = p0
+            F[e, 10] = p1
+            F[e, 11] = p2
+        kd = kinds[e]
+        j = joints[e]
+        if kd == 6:
+            ci = cidx[e]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = times_entries(
+                consts[ci, 0, 0], consts[ci, 0, 1], consts[ci, 0, 2], consts[ci, 1, 0], consts[ci, 1, 1], consts[ci, 1, 2],
+                consts[ci, 2, 0], consts[ci, 2, 1], consts[ci, 2, 2], consts[ci, 0, 3], consts[ci, 1, 3], consts[ci, 2, 3],
+                r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+        elif kd < 3:
+            v = values[e] + qm[k, j] if j >= 0 else (values[e] + 0.0 if plus_zero else values[e])
+            p0, p1, p2 = times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+        else:
+            if j >= 0:
+                c, s = sincos(values[e] + qm[k, j])
+            else:
+                c = cs[e]
+                s = sn[e]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(kd, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22)
     return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
 
 
 @nb.njit(cache=True, inline="always")
 def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
     """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
-    for e in range(kinds.shape[0]):
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _step(
-            e, kinds, values, joints, cidx, consts, cs, sn, qm, k, True, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, True, out[k], False)
     out[k, 0, 0] = r00
     out[k, 0, 1] = r01
     out[k, 0, 2] = r02
@@ -226,14 +298,24 @@ _BLOCK = 512  # poses per parallel work item of the FK kernel
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S):
+def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C, S, XL, CL, SL):
     """out[g0 .. g0 + LANES - 1] = FK of LANES poses at once (each lane the operations of
-    :func:`_fk_pose`): the joint angles' cos/sin first (the C library's, one pose after
-    the other), then every elementary as one short loop over the lanes, which the compiler
-    vectorises. P (12, LANES), C and S (LANES,) are scratch."""
+    :func:`_fk_pose`): the cosine and sine of every joint angle of every lane first, in one
+    vectorised :func:`sincos_lanes` over the (R, LANES) angles XL (into CL, SL), then every
+    elementary as one short loop over the lanes, which the compiler vectorises too.
+    P (12, LANES), C and S (LANES,), XL, CL, SL (R, LANES) are scratch; rj from :func:`joint_rotations`."""
     L = LANES
+    R = rj.shape[0]
+    for i in range(R):
+        e = rj[i]
+        j = joints[e]
+        v0 = values[e]
+        for l in range(L):
+            XL[i, l] = v0 + qm[g0 + l, j]
+    sincos_lanes(XL.reshape(R * L), CL.reshape(R * L), SL.reshape(R * L))
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
     lane_set(P, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+    i = 0
     for e in range(kinds.shape[0]):
         kd = kinds[e]
         j = joints[e]
@@ -251,16 +333,13 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S)
                 P[9, l] += v * P[kd, l]
                 P[10, l] += v * P[3 + kd, l]
                 P[11, l] += v * P[6 + kd, l]
+        elif j >= 0:
+            lane_rotate(P, kd, CL[i], SL[i])
+            i += 1
         else:
-            if j >= 0:
-                for l in range(L):
-                    v = values[e] + qm[g0 + l, j]
-                    C[l] = np.cos(v)
-                    S[l] = np.sin(v)
-            else:
-                for l in range(L):
-                    C[l] = cs[e]
-                    S[l] = sn[e]
+            for l in range(L):
+                C[l] = cs[e]
+                S[l] = sn[e]
             lane_rotate(P, kd, C, S)
     for l in range(L):
         k = g0 + l
@@ -283,49 +362,102 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S)
 
 
 @nb.njit(cache=True, inline="always")
-def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, qm, out):
-    """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one."""
+def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
+    """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one
+    (cs/sn from :func:`_const_trig`, rj from :func:`joint_rotations`)."""
+    R = rj.shape[0]
     P = np.empty((12, LANES))
     C = np.empty(LANES)
     S = np.empty(LANES)
     k = k0
-    while k + LANES <= k1:
-        _fk_lanes(k, kinds, values, joints, cidx, consts, cs, sn, qm, out, P, C, S)
-        k += LANES
+    if k + LANES <= k1:
+        XL = np.empty((R, LANES))
+        CL = np.empty((R, LANES))
+        SL = np.empty((R, LANES))
+        while k + LANES <= k1:
+            _fk_lanes(k, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C, S, XL, CL, SL)
+            k += LANES
     for kk in range(k, k1):
         _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, qm, out)
 
 
-# The serial and parallel kernels are two functions around one inlined body rather than one
-# function compiled twice: Numba's on-disk cache keys a function by its code, not by its
-# options, so two compilations of one function would share (and overwrite) one cache entry.
+@nb.njit(cache=True)
+def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+    """Qb[k - k0] = the mechanical angles of the joint angles q[k], k0 <= k < k1, by the coupling's
+    rows: ``Qb[., j] = q[., ci[j, 0]] cv[j, 0] (+ q[., ci[j, 1]] cv[j, 1] when ci[j, 1] >= 0)``.
+
+    With coefficients +-1 (:func:`kinrel.geometry.kinematics.coupling_rows`) that is the product ``q @ coupling.T`` to the
+    bit (one rounding, in any order); the identity rows copy mechanical angles. False (stop) at
+    the first pose that :meth:`RobotModel.check_joints` would not take without a word: with
+    ``check >= 1`` a joint angle that is not finite, with ``check == 2`` also a mechanical angle
+    outside ``limits`` (n, 2) by more than 1e-12.
+    """
+    n = Qb.shape[1]
+    for k in range(k0, k1):
+        if check >= 1:
+            for j in range(q.shape[1]):
+                if not np.isfinite(q[k, j]):
+                    return False
+        for j in range(n):
+            v = q[k, ci[j, 0]] * cv[j, 0]
+            i1 = ci[j, 1]
+            if i1 >= 0:
+                v += q[k, i1] * cv[j, 1]
+            if check == 2 and (v < limits[j, 0] - 1e-12 or v > limits[j, 1] + 1e-12):
+                return False
+            Qb[k - k0, j] = v
+    return True
+
+
+@nb.njit(cache=True)
+def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+    """FK of poses k0 .. k1 - 1 of joint angles q (converted and checked by :func:`_user_block`;
+    False, nothing computed, if refused): one compiled copy of the lane code, which the serial
+    and the parallel kernel both call (inlined into each, it doubled their compile time)."""
+    Qb = np.empty((k1 - k0, ci.shape[0]))
+    if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+        return False
+    _fk_range(0, k1 - k0, kinds, values, joints, cidx, consts, cs, sn, rj, Qb, out[k0:k1])
+    return True
+
+
+# The serial and parallel kernels are two functions around one body rather than one function
+# compiled twice: Numba's on-disk cache keys a function by its code, not by its options, so two
+# compilations of one function would share (and overwrite) one cache entry.
+# Each takes joint angles q (N, n) and the coupling rows (ci, cv) of :func:`_user_block`, converts
+# and checks them (``check``: 0 nothing, 1 finite, 2 finite and inside ``limits``) block by block
+# as it computes, and returns whether all passed (the caller then reports what did not).
 @nb.njit(cache=True, parallel=True)
-def fk_parallel(kinds, values, joints, cidx, consts, qm, out):
-    cs = np.zeros(kinds.shape[0])
-    sn = np.zeros(kinds.shape[0])
-    _const_trig(kinds, values, joints, True, cs, sn)
-    N = qm.shape[0]
-    for b in nb.prange((N + _BLOCK - 1) // _BLOCK):
-        _fk_range(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, qm, out)
+def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
+    cs, sn = _free_trig(kinds, values, joints, True)
+    rj = joint_rotations(kinds, joints)
+    N = q.shape[0]
+    nblk = (N + _BLOCK - 1) // _BLOCK
+    ok = np.ones(nblk, np.bool_)
+    for b in nb.prange(nblk):
+        ok[b] = _fk_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv,
+                          limits, check, out)
+    return _all_true(ok)
 
 
 @nb.njit(cache=True)
-def fk_serial(kinds, values, joints, cidx, consts, qm, out):
-    cs = np.zeros(kinds.shape[0])
-    sn = np.zeros(kinds.shape[0])
-    _const_trig(kinds, values, joints, True, cs, sn)
-    _fk_range(0, qm.shape[0], kinds, values, joints, cidx, consts, cs, sn, qm, out)
+def fk_serial(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
+    cs, sn = _free_trig(kinds, values, joints, True)
+    return _fk_block(0, q.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), q, ci, cv,
+                     limits, check, out)
 
 
 @nb.njit(cache=True)
-def fk_poses(kinds, values, joints, cidx, consts, qm, out):
+def fk_poses(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
     """:func:`fk_serial` pose by pose, without lane groups: for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
-    cs = np.zeros(kinds.shape[0])
-    sn = np.zeros(kinds.shape[0])
-    _const_trig(kinds, values, joints, True, cs, sn)
-    for k in range(qm.shape[0]):
-        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out)
+    Qb = np.empty((q.shape[0], ci.shape[0]))
+    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
+        return False
+    cs, sn = _free_trig(kinds, values, joints, True)
+    for k in range(q.shape[0]):
+        _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, Qb, out)
+    return True
 
 
 @nb.njit(cache=True, inline="always")
@@ -336,22 +468,8 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
     elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``).
     """
     E = kinds.shape[0]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = IDENTITY
-    for e in range(E):
-        F[e, 0] = r00
-        F[e, 1] = r01
-        F[e, 2] = r02
-        F[e, 3] = r10
-        F[e, 4] = r11
-        F[e, 5] = r12
-        F[e, 6] = r20
-        F[e, 7] = r21
-        F[e, 8] = r22
-        F[e, 9] = p0
-        F[e, 10] = p1
-        F[e, 11] = p2
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _step(
-            e, kinds, values, joints, cidx, consts, cs, sn, qm, k, False, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, False, F, True)
     for e in range(E):
         kd = kinds[e]
         if kd == 6:
@@ -400,66 +518,72 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
             Jq[k, 5, c] += w2
 
 
+@nb.njit(cache=True)
+def _jac_user(Jq, coupling):
+    """Jq (N, 6, n) <- Jq @ coupling: the geometric Jacobians with respect to the user joints
+    (chain rule through q_mech = coupling @ q_user), each sum over the non-zero entries of a
+    column in order (nothing to do for the identity)."""
+    n = coupling.shape[0]
+    nz = np.zeros(n, np.int64)  # column i: its non-zero rows rows[i, :nz[i]] and values
+    rows = np.empty((n, n), np.int64)
+    vals = np.empty((n, n))
+    identity = True
+    for i in range(n):
+        for j in range(n):
+            c = coupling[j, i]
+            if c != 0.0:
+                rows[i, nz[i]] = j
+                vals[i, nz[i]] = c
+                nz[i] += 1
+                if j != i or c != 1.0:
+                    identity = False
+    if identity:
+        return
+    T = np.empty(n)
+    for k in range(Jq.shape[0]):
+        for r in range(6):
+            for j in range(n):
+                T[j] = Jq[k, r, j]
+            for i in range(n):
+                acc = 0.0
+                for t in range(nz[i]):
+                    acc += T[rows[i, t]] * vals[i, t]
+                Jq[k, r, i] = acc
+
+
+@nb.njit(cache=True)
+def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame,
+               Jq, Jp):
+    """Both Jacobians of poses k0 .. k1 - 1 of joint angles q (as :func:`_fk_block`), Jq with
+    respect to the user joints; one compiled copy for the serial and the parallel kernel."""
+    Qb = np.empty((k1 - k0, ci.shape[0]))
+    if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
+        return False
+    F = np.empty((kinds.shape[0], 12))
+    Jqb = Jq[k0:k1]
+    Jpb = Jp[k0:k1]
+    for k in range(k1 - k0):
+        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb)
+    _jac_user(Jqb, coupling)
+    return True
+
+
 @nb.njit(cache=True, parallel=True)
-def jac_parallel(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp):
-    E = kinds.shape[0]
-    cs = np.zeros(E)
-    sn = np.zeros(E)
-    _const_trig(kinds, values, joints, False, cs, sn)
-    N = qm.shape[0]
-    for b in nb.prange((N + _BLOCK - 1) // _BLOCK):
-        F = np.empty((E, 12))
-        for k in range(b * _BLOCK, min(N, (b + 1) * _BLOCK)):
-            _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp)
+def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
+    """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user joints."""
+    cs, sn = _free_trig(kinds, values, joints, False)
+    N = q.shape[0]
+    nblk = (N + _BLOCK - 1) // _BLOCK
+    ok = np.ones(nblk, np.bool_)
+    for b in nb.prange(nblk):
+        ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
+                           limits, check, coupling, tool_frame, Jq, Jp)
+    return _all_true(ok)
 
 
 @nb.njit(cache=True)
-def jac_serial(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp):
-    E = kinds.shape[0]
-    cs = np.zeros(E)
-    sn = np.zeros(E)
-    _const_trig(kinds, values, joints, False, cs, sn)
-    F = np.empty((E, 12))
-    for k in range(qm.shape[0]):
-        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp)
-
-
-@nb.njit(cache=True)
-def all_finite(x):
-    """Whether every entry of x (N, n) is finite."""
-    for k in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            if not np.isfinite(x[k, j]):
-                return False
-    return True
-
-
-@nb.njit(cache=True, inline="always")
-def _joints_ok(qm, limits, check):
-    """What :meth:`RobotModel.check_joints` accepts without a word of finite user angles:
-    without ``check`` all, with it mechanical values qm (N, n) inside ``limits`` (n, 2) to 1e-12."""
-    if check:
-        for k in range(qm.shape[0]):
-            for j in range(qm.shape[1]):
-                if qm[k, j] < limits[j, 0] - 1e-12 or qm[k, j] > limits[j, 1] + 1e-12:
-                    return False
-    return True
-
-
-@nb.njit(cache=True)
-def fk_small(qm, limits, check, kinds, values, joints, cidx, consts, out):
-    """:func:`fk_poses` at mechanical angles qm that :func:`_joints_ok` accepts (True);
-    False, nothing computed, otherwise (the caller then validates and reports)."""
-    if not _joints_ok(qm, limits, check):
-        return False
-    fk_poses(kinds, values, joints, cidx, consts, qm, out)
-    return True
-
-
-@nb.njit(cache=True)
-def jac_small(qm, limits, check, kinds, values, joints, params, cidx, consts, tool_frame, Jq, Jp):
-    """:func:`jac_serial` at mechanical angles qm that :func:`_joints_ok` accepts (as :func:`fk_small`)."""
-    if not _joints_ok(qm, limits, check):
-        return False
-    jac_serial(kinds, values, joints, params, cidx, consts, qm, tool_frame, Jq, Jp)
-    return True
+def jac_serial(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
+    """Both Jacobians of joint angles q (as :func:`fk_serial`); Jq with respect to the user joints."""
+    cs, sn = _free_trig(kinds, values, joints, False)
+    return _jac_block(0, q.shape[0], kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling,
+                      tool_frame, Jq, Jp)
