@@ -9,8 +9,12 @@ domain is the minimum over primitives (products and intersections are flattened)
 ``margin_encoded(*d.encode(), x) == d.margin(x)`` to rounding for any non-Predicate ``d``.
 
 Everything here is allocation-free: scalars and tuples only, no arrays are created per
-call, and the per-sample helpers are inlined into the callers (a Numba call that passes
-arrays to a function that is not inlined reference-counts them on every call).
+call. The per-sample margin (:func:`_nb_margin`, :func:`_nb_primitive_margin6`) is inlined
+into its callers by Numba (a Numba call that passes arrays to a function that is not
+inlined reference-counts them on every call); the small helpers of a primitive and
+:func:`contains_lanes` are ordinary compiled functions, which LLVM inlines where they are
+called: inlining them in Numba's IR typed each copy again and doubled the first-run
+compilation of :func:`contains_lanes` (benchmarks/profile_compile.py).
 
 Two entry families:
 
@@ -55,7 +59,7 @@ SPHERE, ELLIPSOID, CYLINDER, BOX, ANGLEBOX_DEV, ANGLEBOX_ABS, CONE, GEODESIC, CO
 _POS_GROUP, _ORI_GROUP, _POSE_GROUP = 0, 1, 2
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_group(t):
     """Constraint group of a primitive type: 0 position, 1 orientation, 2 both (coupled)."""
     if t <= BOX:
@@ -98,7 +102,7 @@ def _nb_rotvec_to_matrix(w0, w1, w2):
     )
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_wpr(r00, r01, r10, r11, r20, r21, r22):
     """FANUC W, P, R of a rotation matrix from the entries they need (as :func:`matrix_to_wpr`)."""
     sp = min(1.0, max(-1.0, -r20))
@@ -109,12 +113,12 @@ def _nb_wpr(r00, r01, r10, r11, r20, r21, r22):
     return np.arctan2(r21, r22), p, np.arctan2(r10, r00)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_wrap(a):
     return ((a + np.pi) % (2.0 * np.pi)) - np.pi
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_tilt_R(r00, r01, r02, r10, r11, r12, r20, r21, r22, a0, a1, a2):
     """Angle between the axis a and R a."""
     b0 = r00 * a0 + r01 * a1 + r02 * a2
@@ -132,7 +136,7 @@ def _nb_tilt(w0, w1, w2, a0, a1, a2):
     return _nb_tilt_R(r00, r01, r02, r10, r11, r12, r20, r21, r22, a0, a1, a2)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_axial_radial(x0, x1, x2, p, o):
     # p[o:o+12]: axis, e1, e2, center
     v0 = x0 - p[o + 9]
@@ -144,7 +148,7 @@ def _nb_axial_radial(x0, x1, x2, p, o):
     return ax, np.hypot(r1, r2)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_anglebox_R(t, p, o, r00, r01, r02, r10, r11, r12, r20, r21, r22):
     """AngleBox margin from R_dev's entries (ANGLEBOX_ABS composes with the nominal first)."""
     if t == ANGLEBOX_DEV:
@@ -275,7 +279,7 @@ def contains_encoded(codes, params, x6):
     return _nb_contains(codes, params, x6[0], x6[1], x6[2], x6[3], x6[4], x6[5])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _nb_sincos_limit(d):
     """(sin d, cos d) for the test ``x sin d - |y| cos d >= 0`` of ``|atan2(y, x)| <= d``;
     any d >= pi admits every angle."""
@@ -298,11 +302,6 @@ def contains_lanes(codes, params, P, F):
         primitive, ``F[2]`` inside the whole domain (coupled primitives count only here).
         A group without primitives is all True.
     """
-    _contains_lanes(codes, params, P, F)
-
-
-@numba.njit(cache=True, inline="always")
-def _contains_lanes(codes, params, P, F):
     L = P.shape[1]
     for g in range(3):
         for l in range(L):
