@@ -207,10 +207,10 @@ def gennorm_quantile(scale, shape, lga, y):
     a = 1.0 / shape
     ay = abs(y)
     tail = 2.0 * ndtrc(ay)  # P(|x| > t), accurate in the tail
-    if tail < 0.5:
-        s = _gamma_log_quantile(a, lga, tail, True)
-    else:
-        s = _gamma_log_quantile(a, lga, math.erf(ay / SQRT2), False)  # P(|x| <= t) = 1 - tail, accurate near 0
+    upper = tail < 0.5
+    # else P(|x| <= t) = 1 - tail, accurate near 0; one call with a run-time flag: a literal
+    # True / False would compile _gamma_log_quantile twice
+    s = _gamma_log_quantile(a, lga, tail if upper else math.erf(ay / SQRT2), upper)
     x = scale * math.exp(a * s)  # |x / scale|^shape = t
     return x if y >= 0.0 else -x
 
