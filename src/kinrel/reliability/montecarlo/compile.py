@@ -134,6 +134,17 @@ class BatchChain:
         return (self.kinds, self.vals, self.c0, self.s0, self.pmap, self.cidx, self.consts, *f.laws(),
                 f.dcodes, f.dparams, self.J, *f.lin)
 
+    def count_args(self) -> tuple[np.ndarray | None, ...]:
+        """:meth:`args` for the counting kernel: ``nonnormal`` is None when every law is normal.
+
+        The kernel then compiles without the law quantiles (Numba drops the branch that
+        tests for None): a first run of a normal error model does not compile them."""
+        a: tuple[np.ndarray | None, ...] = self.args()
+        if self.fixed.nonnormal.size:
+            return a
+        i = 7 + len(self.fixed.laws()) - 1  # the chain's 7 arrays, then the laws, nonnormal last
+        return a[:i] + (None,) + a[i + 1:]
+
     def cell(self, c: int) -> "Compiled":
         """Cell ``c`` as a :class:`Compiled` (views of this batch's arrays, nothing copied)."""
         if not 0 <= c < self.cells:

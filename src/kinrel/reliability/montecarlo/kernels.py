@@ -265,12 +265,13 @@ def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
         v = oval[t]
         for l in range(L):
             E[r, l] += v * Z[c, l]
-    for t in range(nonnormal.shape[0]):
-        r = nonnormal[t]
-        cd = codes[r]
-        row = lpar[r]
-        for l in range(L):
-            E[r, l] = law_quantile(cd, row, E[r, l])
+    if nonnormal is not None:  # None: every law is normal (then the law quantiles are not compiled)
+        for t in range(nonnormal.shape[0]):
+            r = nonnormal[t]
+            cd = codes[r]
+            row = lpar[r]
+            for l in range(L):
+                E[r, l] = law_quantile(cd, row, E[r, l])
     for r in range(k):
         m = means[r]
         for l in range(L):
@@ -536,16 +537,21 @@ def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
             G[l] = G[l] & (g >= lo) & (g <= hi)
 
 
-@nb.njit(cache=True, parallel=True)
-def _block_counts(keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
-                  means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
-                  out):
-    """Counts (the columns of COUNT_COLUMNS) of one block of samples per task t: samples
-    tstart[t] .. tstart[t] + tsize[t] - 1 of the stream keys[c] of cell c = tcell[t], with
-    that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells)."""
+@nb.njit(cache=True, nogil=True)
+def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
+                 means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
+                 out):
+    """Counts (the columns of COUNT_COLUMNS) of one block of samples per task t in t0 .. t1 - 1:
+    samples tstart[t] .. tstart[t] + tsize[t] - 1 of the stream keys[c] of cell c = tcell[t],
+    with that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells).
+
+    Serial and without the GIL (``count_cells`` runs disjoint task ranges on threads,
+    :func:`kinrel._numba.threads.run_ranges`), and one compiled function around the lane
+    kernels: a parallel loop, or another function level, would optimise and emit their
+    machine code again (seconds of every first run). A task's counts depend only on its row."""
     k = means.shape[0]
     L = LANES
-    for t in nb.prange(tcell.shape[0]):
+    for t in range(t0, t1):
         S, I, W, U, Z, E, P, C, Sn, F = lane_scratch(k)
         XL = np.empty((7, L))
         G = np.empty(L, dtype=np.bool_)

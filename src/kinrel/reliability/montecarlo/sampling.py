@@ -15,15 +15,16 @@ from numpy.typing import ArrayLike
 
 from kinrel._core.validation import KinrelError, check_positive
 from kinrel._numba.rng import seed_key
+from kinrel._numba.threads import run_ranges
 from kinrel.domains.encoding import COUPLED
 from kinrel.reliability.montecarlo.compile import BatchChain, Compiled, compile_errors
 from kinrel.reliability.montecarlo.kernels import (
     BLOCK,
-    _block_counts,
     _cell_deviations,
     _dev_samples,
     _eval_points,
     _inside_points,
+    block_counts,
 )
 from kinrel.reliability.problem import Problem
 from kinrel.uncertainty.errormodel import ErrorModel
@@ -77,7 +78,7 @@ def count_cells(cells: BatchChain, keys: ArrayLike, blocks: ArrayLike, *, linear
             raise KinrelError(f"blocks: expected cell indices in 0..{cells.cells - 1}, got {tcell.min()}..{tcell.max()}")
         if tstart.min() < 0 or tsize.min() < 0:
             raise KinrelError("blocks: expected first sample indices and sample numbers >= 0")
-        _block_counts(keys, tcell, tstart, tsize, bool(linear), *cells.args(), out)  # type: ignore[call-arg]  # mypy cannot count star-expanded kernel arguments
+        run_ranges(block_counts, tcell.shape[0], keys, tcell, tstart, tsize, bool(linear), *cells.count_args(), out)
     return out
 
 
