@@ -87,6 +87,24 @@ def compile(self, sig):
                 totals["compile_wall"] += w; totals["compile_cpu"] += c
 dispatcher.Dispatcher.compile = compile
 
+# LLVM's share: function passes (as each function is lowered), module passes (a library's
+# final module, its callees linked in, optimised again) and machine code (MCJIT emission)
+from numba.core import codegen as _cg
+
+llvm = {"function_passes": 0.0, "module_passes": 0.0, "machine_code": 0.0}
+def _timed(cls, name, key):
+    orig = getattr(cls, name)
+    def wrapper(*a, **k):
+        c = time.thread_time()
+        try:
+            return orig(*a, **k)
+        finally:
+            llvm[key] += time.thread_time() - c
+    setattr(cls, name, wrapper)
+_timed(_cg.CPUCodeLibrary, "_optimize_functions", "function_passes")
+_timed(_cg.CPUCodeLibrary, "_optimize_final_module", "module_passes")
+_timed(_cg.JitEngine, "finalize_object", "machine_code")
+
 class Passes(event.Listener):
     def on_start(self, ev):
         push("pass", ev.data["name"].split(" [")[0])
@@ -124,7 +142,7 @@ else:
         per_step[m] = {"compile_cpu": totals["compile_cpu"] - c0, "R": [r.reliability for r in rs]}
 for name, d in fn.items():
     d["passes"] = dict(sorted(fn_passes[name].items(), key=lambda kv: -kv[1])[:4])
-print(json.dumps({"functions": fn, "passes": passes, "totals": totals, "steps": per_step,
+print(json.dumps({"functions": fn, "passes": passes, "totals": totals, "llvm": llvm, "steps": per_step,
                   "process_cpu": time.process_time() - cpu0}))
 """
 
@@ -152,6 +170,11 @@ def report(p: dict, top: int) -> None:
           f"{t['lock_wall']:.2f} s wall; process CPU {p['process_cpu']:.2f} s; functions {len(fns)}, "
           f"signatures {sum(len(d['sigs']) for d in fns.values())}")
     print("  per step (CPU): " + ", ".join(f"{m} {s['compile_cpu']:.2f} s" for m, s in p["steps"].items()))
+    if "llvm" in p:
+        lv = p["llvm"]
+        print(f"  LLVM (CPU): function passes {lv['function_passes']:.2f} s, module passes (callees linked in, "
+              f"optimised again) {lv['module_passes']:.2f} s, machine code {lv['machine_code']:.2f} s; "
+              f"the rest ({t['compile_cpu'] - sum(lv.values()):.2f} s) is Numba's own (typing, lowering, inlining)")
     print(f"\n  top {top} by exclusive CPU time")
     print(f"  {'function':70s} {'sigs':>4s} {'excl CPU':>9s} {'excl wall':>9s} {'incl CPU':>9s}  step")
     rows = sorted(fns.items(), key=lambda kv: -kv[1]["excl_cpu"])
