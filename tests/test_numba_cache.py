@@ -36,6 +36,34 @@ def test_a_temporary_cache_when_package_and_home_are_read_only(tmp_path):
     assert Path(cache).parent == tmp_path / "tmp" and Path(module).is_relative_to(site)
 
 
+_USE = ("import json, numpy as np; from kinrel.geometry.robots import get_robot; "
+        "from kinrel.geometry import kernels as K; from kinrel.geometry.kinematics import fk; "
+        "T = fk(get_robot('puma560'), np.zeros(6)); "
+        "print(json.dumps({'hits': sum(K.fk_small.stats.cache_hits.values()), "
+        "'misses': sum(K.fk_small.stats.cache_misses.values()), 'T': T.tolist()}))")
+
+
+def test_a_read_only_install_compiles_once_into_the_user_cache(tmp_path):
+    """Installed read-only (a system site-packages): the kernels are compiled into the user-wide
+    cache on first use and loaded from it by the next process, not compiled again."""
+    import json
+
+    site = _unwritable_copy(tmp_path)
+    xdg = tmp_path / "xdg"
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    env.update(PYTHONPATH=str(site), XDG_CACHE_HOME=str(xdg), HOME=str(tmp_path), PYTHONDONTWRITEBYTECODE="1")
+    runs = []
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", _USE], env=env, capture_output=True, text=True, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-1500:]
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert (runs[0]["hits"], runs[0]["misses"]) == (0, 1)  # compiled ...
+    assert (runs[1]["hits"], runs[1]["misses"]) == (1, 0)  # ... then loaded
+    assert runs[0]["T"] == runs[1]["T"]
+    cached = list((xdg / "numba").rglob("kernels.fk_small-*.nbc"))
+    assert cached and not list(site.rglob("*.nbi"))  # in the user cache, nothing written into the install
+
+
 def test_numba_keeps_its_own_cache_when_it_has_one(tmp_path, monkeypatch):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     (tmp_path / "pkg").mkdir()
