@@ -18,20 +18,21 @@ from typing import Any, Callable
 
 __all__ = ["run_ranges"]
 
-#: Ranges per thread: a few more pieces than threads even out items of unequal cost.
-PIECES_PER_THREAD = 4
+#: Ranges per thread: one more piece than threads evens out items of unequal cost a little
+#: (a Numba parallel loop splits its range into one chunk per thread).
+PIECES_PER_THREAD = 2
 
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
 _pool_size = 0
 
 
-def _executor(threads: int) -> ThreadPoolExecutor:
-    """The module's pool with at least ``threads`` workers (made on first use, grown when asked for more)."""
+def _executor(workers: int) -> ThreadPoolExecutor:
+    """The module's pool with at least ``workers`` threads (made on first use, grown when asked for more)."""
     global _pool, _pool_size
     with _lock:
-        if _pool is None or _pool_size < threads:
-            old, _pool, _pool_size = _pool, ThreadPoolExecutor(max_workers=threads, thread_name_prefix="kinrel-kernel"), threads
+        if _pool is None or _pool_size < workers:
+            old, _pool, _pool_size = _pool, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="kinrel-kernel"), workers
             if old is not None:
                 old.shutdown(wait=False)
         return _pool
@@ -48,6 +49,12 @@ def run_ranges(kernel: Callable[..., Any], n: int, *args: Any) -> None:
         Number of items.
     *args
         The kernel's other arguments.
+
+    Notes
+    -----
+    The calling thread takes a share of the ranges itself, next to ``threads - 1`` pool
+    threads; a kernel not compiled yet runs its first range alone first (it is compiled, or
+    loaded, once).
     """
     import numba
 
@@ -58,8 +65,16 @@ def run_ranges(kernel: Callable[..., Any], n: int, *args: Any) -> None:
         return
     pieces = min(n, threads * PIECES_PER_THREAD)
     bounds = [(n * i) // pieces for i in range(pieces + 1)]
-    # the first range in this thread: it compiles (or loads) the kernel once, before the others start
-    kernel(bounds[0], bounds[1], *args)
-    futures = [_executor(threads).submit(kernel, bounds[i], bounds[i + 1], *args) for i in range(1, pieces)]
-    for f in futures:
-        f.result()
+    todo = list(range(pieces))
+    if not getattr(kernel, "signatures", True):  # not compiled yet: compile (or load) it here, once
+        kernel(bounds[0], bounds[1], *args)
+        todo = todo[1:]
+    pool = _executor(threads - 1)
+    mine = todo[::threads]  # every threads-th range in this thread, the others on the pool
+    futures = [pool.submit(kernel, bounds[i], bounds[i + 1], *args) for i in todo if i not in mine]
+    try:
+        for i in mine:
+            kernel(bounds[i], bounds[i + 1], *args)
+    finally:
+        for f in futures:
+            f.result()
