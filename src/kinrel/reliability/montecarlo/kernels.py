@@ -537,7 +537,7 @@ def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
             G[l] = G[l] & (g >= lo) & (g <= hi)
 
 
-@nb.njit(cache=True, nogil=True, no_cfunc_wrapper=True)
+@nb.njit(cache=True, nogil=True)
 def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
                  means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
                  out):
