@@ -39,8 +39,8 @@ def test_a_temporary_cache_when_package_and_home_are_read_only(tmp_path):
 _USE = ("import json, numpy as np; from kinrel.geometry.robots import get_robot; "
         "from kinrel.geometry import kernels as K; from kinrel.geometry.kinematics import fk; "
         "T = fk(get_robot('puma560'), np.zeros(6)); "
-        "print(json.dumps({'hits': sum(K.fk_small.stats.cache_hits.values()), "
-        "'misses': sum(K.fk_small.stats.cache_misses.values()), 'T': T.tolist()}))")
+        "print(json.dumps({'hits': sum(K.fk_poses.stats.cache_hits.values()), "
+        "'misses': sum(K.fk_poses.stats.cache_misses.values()), 'T': T.tolist()}))")
 
 
 def test_a_read_only_install_compiles_once_into_the_user_cache(tmp_path):
@@ -60,7 +60,7 @@ def test_a_read_only_install_compiles_once_into_the_user_cache(tmp_path):
     assert (runs[0]["hits"], runs[0]["misses"]) == (0, 1)  # compiled ...
     assert (runs[1]["hits"], runs[1]["misses"]) == (1, 0)  # ... then loaded
     assert runs[0]["T"] == runs[1]["T"]
-    cached = list((xdg / "numba").rglob("kernels.fk_small-*.nbc"))
+    cached = list((xdg / "numba").rglob("kernels.fk_poses-*.nbc"))
     assert cached and not list(site.rglob("*.nbi"))  # in the user cache, nothing written into the install
 
 
