@@ -31,7 +31,7 @@ import numpy as np
 
 import kinrel.domains as D
 from bench_fk import cpu_best
-from kinrel._numba.rng import seed_key
+from kinrel._numba.rng import normals_lanes, seed_key
 from kinrel.domains.encoding import contains_lanes
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import matrix_to_rotvec
@@ -107,16 +107,16 @@ def _stages(stage, n, key, kinds, vals, c0, s0, pmap, cidx, consts, means, codes
     (1 normals, 2 L z and laws, 4 exact chain, 8 membership, 16 first-order membership);
     the others work on the arrays of the first group."""
     L = KL.LANES
-    S, I, W, U, Z, E, P, C, Sn, F = KL.lane_scratch(means.shape[0])
+    S, Z, E, P, C, Sn, F = KL.lane_scratch(means.shape[0])
     XL = np.empty((7, L))
     G = np.empty(L, dtype=np.bool_)
-    KL._lane_normals(key, 0, S, I, U, W, Z)
+    normals_lanes(key, 0, S, Z)
     KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
     KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
     acc = 0
     for g0 in range(0, n, L):
         if stage & 1:
-            KL._lane_normals(key, g0, S, I, U, W, Z)
+            normals_lanes(key, g0, S, Z)
         if stage & 2:
             KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
         if stage & 4:

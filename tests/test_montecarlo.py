@@ -75,20 +75,6 @@ def test_ndtri_ndtr_match_scipy_in_both_tails():
     assert np.allclose([S.npdf(v) for v in x], stats.norm.pdf(x), rtol=1e-14, atol=0)
 
 
-def test_ziggurat_normals_are_standard_normal():
-    Z = np.empty((100_000, 2))
-    RNG.normals_block(np.uint64(12345), np.int64(0), Z, RNG.ZIG_X, RNG.ZIG_R)
-    z = Z.ravel()
-    assert stats.kstest(z, "norm").pvalue > 1e-3
-    assert abs(z.mean()) < 5 * 1 / np.sqrt(z.size)
-    assert abs(z.var() - 1) < 5 * np.sqrt(2 / z.size)
-    # tail beyond the ziggurat's base layer (r = 3.44): binomial check of P(|z| > 3.6)
-    p = 2 * stats.norm.sf(3.6)
-    k = np.count_nonzero(np.abs(z) > 3.6)
-    assert stats.binomtest(k, z.size, p).pvalue > 1e-3
-    assert abs(np.corrcoef(Z[:, 0], Z[:, 1])[0, 1]) < 0.015
-
-
 @pytest.mark.parametrize(
     "law, ref",
     [

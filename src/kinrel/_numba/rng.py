@@ -3,8 +3,9 @@
 * The uniforms of sample ``i`` are ``mix64(state_i + n*GOLDEN)`` with
   ``state_i = mix64(key + i*GOLDEN)`` (SplitMix64 finaliser), so a sample's random numbers
   depend only on (seed, i), never on chunking or thread count.
-* :func:`std_normal` — Marsaglia-Tsang/Doornik ZIGNOR ziggurat (128 layers) on that stream:
-  the rectangle index uses the low 7 bits and the abscissa the top 53 bits of one draw.
+* :func:`std_normal` — Marsaglia-Tsang/Doornik ZIGNOR ziggurat (1024 layers) on that stream:
+  the rectangle index uses the low 10 bits and the abscissa the top 53 bits of one draw;
+  :func:`normals_lanes` draws the same sequence for many samples at once (vectorised).
 * :func:`seed_key` — the 64-bit stream key of a user's seed.
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from kinrel._core.validation import KinrelError
 
@@ -23,7 +25,6 @@ _S30 = np.uint64(30)
 _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
-_MASK7 = np.uint64(127)
 _TWO53 = 1.0 / 9007199254740992.0
 
 
@@ -54,21 +55,41 @@ def u64_to_unit(x):
     return ((x >> _S11) + np.uint64(1)) * _TWO53
 
 
-def _zig_tables(C=128, R=3.442619855899, V=9.91256303526217e-3):
+# ----------------------------------------------------------------------------- ziggurat
+ZIG_LAYERS = 1024  # a power of two: the layer is the low log2(ZIG_LAYERS) bits of a draw
+# the base layer's right edge r: the root, in double precision, of "the 1024 layers of area
+# V(r) = r f(r) + int_r^inf f close at the top" (f(x) = exp(-x^2/2)); tests/test_rng.py
+# checks the closure and the equal areas from math.erfc
+ZIG_TAIL = 4.038849846109504
+_MASK = np.uint64(ZIG_LAYERS - 1)
+
+
+def _zig_tables(C=ZIG_LAYERS, R=ZIG_TAIL):
+    """(X, ratio, f(X)) of the ZIGNOR ziggurat with C layers of area V and base edge R.
+
+    Layer i (0 < i < C) is the rectangle [0, X[i]] x [f(X[i]), f(X[i+1])]; layer 0 is
+    [0, X[0]] x [0, f(R)] with X[0] = V / f(R), whose part beyond R stands for the tail;
+    X[1] = R and X[C] = 0. ``ratio[i] = X[i+1] / X[i]`` is the fast path's bound and
+    ``f(X[i])`` the wedge test's (one exp per wedge instead of two)."""
     X = np.zeros(C + 1)
     f = math.exp(-0.5 * R * R)
+    V = R * f + math.sqrt(0.5 * math.pi) * math.erfc(R / math.sqrt(2.0))
     X[0] = V / f
     X[1] = R
     X[C] = 0.0
     for i in range(2, C):
         X[i] = math.sqrt(-2.0 * math.log(V / X[i - 1] + f))
         f = math.exp(-0.5 * X[i] * X[i])
-    Rt = X[1:] / X[:-1]
-    return X, Rt
+    return X, X[1:] / X[:-1], np.exp(-0.5 * X * X)
 
 
-ZIG_X, ZIG_R = _zig_tables()
-ZIG_TAIL = 3.442619855899
+ZIG_X, ZIG_R, ZIG_F = _zig_tables()
+
+
+@nb.njit(cache=True, inline="always")
+def zig_candidate(bits):
+    """(u, layer) of one 64-bit draw: u in (-1, 1) from the top 53 bits, the layer from the low bits."""
+    return 2.0 * (np.int64(bits >> _S11) * _TWO53) - 1.0, np.int64(bits & _MASK)  # < 2^53: exact as int64
 
 
 @nb.njit(cache=True, inline="always")
@@ -83,6 +104,7 @@ def zig_slow_inline(state, u, i):
     """
     zx = ZIG_X
     zr = ZIG_R
+    zf = ZIG_F
     while True:
         if abs(u) < zr[i]:
             return state, u * zx[i]
@@ -96,15 +118,13 @@ def zig_slow_inline(state, u, i):
                 if -2.0 * y >= x * x:
                     break
             return state, (x - ZIG_TAIL) if u < 0.0 else (ZIG_TAIL - x)
+        # wedge: y uniform on [f(X[i]), f(X[i+1])], accepted below f(x)
         x = u * zx[i]
-        f0 = math.exp(-0.5 * (zx[i] * zx[i] - x * x))
-        f1 = math.exp(-0.5 * (zx[i + 1] * zx[i + 1] - x * x))
         state, b3 = next_u64(state)
-        if f1 + ((b3 >> _S11) * _TWO53) * (f0 - f1) < 1.0:
+        if zf[i + 1] + ((b3 >> _S11) * _TWO53) * (zf[i] - zf[i + 1]) < math.exp(-0.5 * x * x):
             return state, x
         state, bits = next_u64(state)
-        u = 2.0 * ((bits >> _S11) * _TWO53) - 1.0
-        i = np.int64(bits & _MASK7)
+        u, i = zig_candidate(bits)
 
 
 @nb.njit(cache=True)
@@ -117,27 +137,68 @@ def _zig_slow(state, u, i):
 def std_normal(state, zx, zr):
     """(new state, one standard normal) by the ZIGNOR ziggurat on the counter stream.
 
-    One 64-bit draw: the top 53 bits give the abscissa, the low 7 bits the layer; the
-    fast path (about 97.2 % of draws) is inlined, wedges and tail are in :func:`_zig_slow` (which
+    One 64-bit draw: the top 53 bits give the abscissa, the low 10 bits the layer; the
+    fast path (about 99.6 % of draws) is inlined, wedges and tail are in :func:`_zig_slow` (which
     uses the module tables; ``zx``/``zr`` must be ``ZIG_X``/``ZIG_R``).
     """
     state, bits = next_u64(state)
-    u = 2.0 * ((bits >> _S11) * _TWO53) - 1.0
-    i = np.int64(bits & _MASK7)
+    u, i = zig_candidate(bits)
     if abs(u) < zr[i]:
         return state, u * zx[i]
     return _zig_slow(state, u, i)
 
 
+@nb.njit(cache=True)
+def normals_lanes(key, i0, S, Z):
+    """Z[j, l] = normal j of sample i0 + l on its counter stream: the std_normal sequence of
+    stream_state(key, i0 + l), for the Z.shape[1] lanes at once (S: (lanes,) uint64 scratch).
+
+    Per normal, a branch-free pass over the lanes (LLVM vectorises it: the 64-bit draws,
+    their abscissae and layers, the fast path's value and its acceptance test with two
+    gathers from the tables) sets one bit per lane whose draw the fast path rejects (about
+    0.43 % with 1024 layers); only those lanes then take the slow path on their own stream,
+    in lane order, exactly what std_normal does sample by sample. Lanes go by words of 64.
+    """
+    zx = ZIG_X
+    zr = ZIG_R
+    k, L = Z.shape
+    for l in range(L):
+        S[l] = stream_state(key, i0 + l)
+    for j in range(k):
+        for w0 in range(0, L, 64):
+            o = np.uint64(w0)  # unsigned lane indices: no negative-index wraparound, so the pass vectorises
+            m = np.uint64(0)
+            for l in range(min(64, L - w0)):
+                q = o + np.uint64(l)
+                st = S[q] + GOLDEN
+                S[q] = st
+                u, ii = zig_candidate(mix64(st))
+                Z[j, q] = u * zx[ii]
+                m |= np.uint64(not abs(u) < zr[ii]) << np.uint64(l)
+            while m != np.uint64(0):
+                l = w0 + np.int64(trailing_zeros(m))
+                m &= m - np.uint64(1)
+                u, ii = zig_candidate(mix64(S[l]))
+                st, z = zig_slow_inline(S[l], u, ii)
+                S[l] = st
+                Z[j, l] = z
+
+
 @nb.njit(cache=True, parallel=True)
 def normals_block(key, start, out, zx, zr):
-    """Fill ``out`` (n, k) with the standard normals of samples start..start+n-1 (tests, plots)."""
+    """Fill ``out`` (n, k) with the standard normals of samples start..start+n-1: row r is
+    std_normal's sequence on stream_state(key, start + r), drawn 64 rows at a time by
+    :func:`normals_lanes` (``zx``/``zr`` must be ``ZIG_X``/``ZIG_R``)."""
     n, k = out.shape
-    for r in nb.prange(n):
-        s = stream_state(key, start + r)
-        for j in range(k):
-            s, z = std_normal(s, zx, zr)
-            out[r, j] = z
+    ng = (n + 63) // 64
+    for g in nb.prange(ng):
+        S = np.empty(64, dtype=np.uint64)
+        Z = np.empty((k, 64))
+        r0 = g * 64
+        normals_lanes(key, start + r0, S, Z)
+        for r in range(min(64, n - r0)):
+            for j in range(k):
+                out[r0 + r, j] = Z[j, r]
 
 
 def seed_key(seed) -> tuple[np.uint64, int | None]:

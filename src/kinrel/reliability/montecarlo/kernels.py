@@ -29,17 +29,7 @@ import math
 import numba as nb
 import numpy as np
 
-from kinrel._numba.rng import (
-    _MASK7,
-    _S11,
-    _TWO53,
-    GOLDEN,
-    ZIG_R,
-    ZIG_X,
-    mix64,
-    stream_state,
-    zig_slow_inline,
-)
+from kinrel._numba.rng import normals_lanes
 from kinrel._numba.special import law_quantile, ndtri
 from kinrel.domains.encoding import _nb_margin, contains_lanes, margin_encoded
 from kinrel.geometry.kernels import (
@@ -205,50 +195,11 @@ def _linear_margin(x, qM, qo, qptr, rG, rlo, rhi):
 
 @nb.njit(cache=True, inline="always")
 def lane_scratch(k):
-    """The scratch of one lane loop for k parameters: the normals' S (uint64), I, W (int64),
-    U (LANES,); the lanes' Z, E (k, LANES), P (12, LANES), C, Sn (LANES,) and F (3, LANES) bool."""
+    """The scratch of one lane loop for k parameters: the normals' stream states S (LANES,)
+    uint64; the lanes' Z, E (k, LANES), P (12, LANES), C, Sn (LANES,) and F (3, LANES) bool."""
     L = LANES
-    return (np.empty(L, dtype=np.uint64), np.empty(L, dtype=np.int64), np.empty(L, dtype=np.int64), np.empty(L),
-            np.empty((k, L)), np.empty((k, L)), np.empty((12, L)), np.empty(L), np.empty(L),
+    return (np.empty(L, dtype=np.uint64), np.empty((k, L)), np.empty((k, L)), np.empty((12, L)), np.empty(L), np.empty(L),
             np.empty((3, L), dtype=np.bool_))
-
-
-@nb.njit(cache=True)
-def _lane_normals(key, i0, S, I, U, W, Z):
-    """Z[j, l] = normal j of sample i0 + l on its counter stream (the std_normal sequence).
-
-    Per normal: the 64-bit draws of all lanes, their layers ``I`` and abscissae ``U``
-    (integer hashing and conversion, vectorised); then the ziggurat's fast path over all
-    lanes (two table loads per lane), which also lists the lanes whose draw it rejects
-    (about 2.8 % per normal) in ``W`` without a branch; those lanes then take the slow path
-    on their own stream (:func:`kinrel._numba.rng.zig_slow_inline`, inlined: a call costs
-    more than its branches), which is exactly what std_normal does sample by sample.
-    S (uint64), I, W (int64) and U are (LANES,) scratch.
-    """
-    zx = ZIG_X
-    zr = ZIG_R
-    k = Z.shape[0]
-    for l in range(LANES):
-        S[l] = stream_state(key, i0 + l)
-    for j in range(k):
-        for l in range(LANES):
-            st = S[l] + GOLDEN
-            S[l] = st
-            b = mix64(st)
-            I[l] = np.int64(b & _MASK7)
-            U[l] = 2.0 * (np.int64(b >> _S11) * _TWO53) - 1.0  # < 2^53: exact as int64
-        nbad = 0
-        for l in range(LANES):
-            ii = I[l]
-            u = U[l]
-            Z[j, l] = u * zx[ii]
-            W[nbad] = l
-            nbad += not abs(u) < zr[ii]
-        for t in range(nbad):
-            l = W[t]
-            st, zz = zig_slow_inline(S[l], U[l], I[l])
-            S[l] = st
-            Z[j, l] = zz
 
 
 @nb.njit(cache=True)
@@ -546,7 +497,7 @@ def _block_counts(keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap,
     k = means.shape[0]
     L = LANES
     for t in nb.prange(tcell.shape[0]):
-        S, I, W, U, Z, E, P, C, Sn, F = lane_scratch(k)
+        S, Z, E, P, C, Sn, F = lane_scratch(k)
         XL = np.empty((7, L))
         G = np.empty(L, dtype=np.bool_)
         c = tcell[t]
@@ -567,7 +518,7 @@ def _block_counts(keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap,
         noc = 0
         for g0 in range(i0, i1, L):
             nl = min(L, i1 - g0)
-            _lane_normals(key, g0, S, I, U, W, Z)
+            normals_lanes(key, g0, S, Z)
             _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
             _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, C, Sn)
             contains_lanes(dcodes, dparams, P, F)
@@ -678,10 +629,10 @@ def _dev_samples(key, start, kinds, vals, c0, s0, pmap, cidx, consts,
     L = LANES
     nblk = (n + 4095) // 4096
     for b in nb.prange(nblk):
-        S, I, W, U, Z, El, P, C, Sn, F = lane_scratch(k)
+        S, Z, El, P, C, Sn, F = lane_scratch(k)
         i1 = min(n, b * 4096 + 4096)
         for g0 in range(b * 4096, i1, L):
-            _lane_normals(key, start + g0, S, I, U, W, Z)
+            normals_lanes(key, start + g0, S, Z)
             _lane_params(Z, El, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
             _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, El, P, C, Sn)
             contains_lanes(dcodes, dparams, P, F)
