@@ -31,7 +31,7 @@ import numpy as np
 
 import kinrel.domains as D
 from bench_fk import cpu_best
-from kinrel._numba.rng import normals_lanes, seed_key
+from kinrel._numba.rng import ZIG_R, normals_lanes, seed_key
 from kinrel.domains.encoding import contains_lanes
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import matrix_to_rotvec
@@ -136,7 +136,7 @@ def profile_stages(cp, key):
     """ns/sample (one thread, CPU time) of each stage of the fused kernel's lane loop."""
     n = 1 << 20
     args = (np.uint64(key), *cp.args())
-    stages = (("normals (24 per sample, ziggurat on the counter stream)", 1), ("L z + laws", 2),
+    stages = (("normals (24 per sample, 1024-layer ziggurat, counter stream)", 1), ("L z + laws", 2),
               ("exact chain (12 rotations, 12 translations, 2 constants)", 4), ("membership", 8),
               ("first-order membership (cv: J e, 6 x 24)", 16))
     _stages(31, 64, *args)  # compile
@@ -187,6 +187,8 @@ def main():
     print(f"   where the time goes, one thread, CPU time: fused kernel {t1c:.1f} ns/sample ({tlc:.1f} with the cv)")
     for name, ns in stages:
         print(f"     {name:58s} {ns:6.1f} ns/sample")
+    rej = 1.0 - float(np.mean(ZIG_R))
+    print(f"     (the ziggurat's fast path rejects {100 * rej:.2f} % of draws: {24 * rej:.2f} slow-path normals per sample)")
     # --- 2. time to +-5e-4
     print("\n2. time to a 95% half-width of 5e-4 (kinrel 'auto' vs plain NumPy MC)")
     z = 1.959963984540054

@@ -133,6 +133,37 @@ def test_kernel_deviation_matches_explicit_fk_of_perturbed_arms():
     assert np.allclose(E2.std(axis=0), p.errors.std, rtol=0.04)
 
 
+def test_lane_kernel_equals_the_one_sample_helpers_bitwise():
+    """The lane kernels repeat the one-sample arithmetic (normals, L z and laws, chain,
+    deviation): the same samples to the bit, with correlations and a non-normal law."""
+    from kinrel.reliability.montecarlo.kernels import _deviation, _params_from_z, _pose
+
+    m = get_robot("fanuc_lrmate200id7l")
+    base = _fanuc_problem("medium")
+    names = base.errors.names
+    em = ErrorModel.from_spec(m, sigma=dict(zip(names, base.errors.std)), laws={"d_3": Uniform(4e-5)},
+                              mean={nm: 0.3 * s for nm, s in zip(names, base.errors.std)},  # offsets: every rounding counts
+                              correlations=[("theta_2", "theta_3", 0.42), ("a_2", "d_4", -0.21)])
+    p = Problem(em, base.q, base.domain)
+    n = 300
+    X, inside, E = sample_deviations(p, n, seed=3, return_parameters=True)
+    cp = K.compile_errors(p)
+    a = cp.args()
+    kinds, vals, c0, s0, pmap, cidx, consts = a[:7]
+    laws = a[7:15]
+    assert laws[-1].size == 1 and laws[4].size == 2  # one non-normal row, two off-diagonal terms
+    key, _ = RNG.seed_key(3)
+    Z = np.empty((n, cp.k))
+    RNG.normals_block(np.uint64(key), np.int64(0), Z, RNG.ZIG_X, RNG.ZIG_R)
+    e, R, pp, x = np.empty(cp.k), np.empty((3, 3)), np.empty(3), np.empty(6)
+    for i in range(n):
+        _params_from_z(Z[i], e, *laws)
+        assert np.array_equal(E[i], e)
+        _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, pp)
+        _deviation(R, pp, x)
+        assert np.array_equal(X[i], x)
+
+
 # ----------------------------------------------------------------------------- anchors
 @pytest.mark.parametrize("r", [1.0, 2.0, 3.0])
 @pytest.mark.parametrize("base", [False, True])

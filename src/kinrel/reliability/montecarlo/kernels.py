@@ -203,13 +203,33 @@ def lane_scratch(k):
 
 
 @nb.njit(cache=True)
+def _plain_row(r, orow, nonnormal):
+    """Whether parameter row r has a normal law and no off-diagonal term of L."""
+    for t in range(orow.shape[0]):
+        if orow[t] == r:
+            return False
+    for t in range(nonnormal.shape[0]):
+        if nonnormal[t] == r:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
 def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
-    """E = means + quantile(L Z) over the lanes (same operations as _params_from_z)."""
+    """E = means + quantile(L Z) over the lanes (same operations as _params_from_z).
+
+    A row with a normal law and no off-diagonal term is ``means + ldiag z`` in one pass (the
+    same two roundings as _params_from_z's, without writing and re-reading E in between)."""
     k, L = Z.shape
     for r in range(k):
         dg = ldiag[r]
-        for l in range(L):
-            E[r, l] = dg * Z[r, l]
+        if _plain_row(r, orow, nonnormal):
+            m = means[r]
+            for l in range(L):
+                E[r, l] = dg * Z[r, l] + m
+        else:
+            for l in range(L):
+                E[r, l] = dg * Z[r, l]
     for t in range(orow.shape[0]):
         r = orow[t]
         c = ocol[t]
@@ -222,10 +242,12 @@ def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
         row = lpar[r]
         for l in range(L):
             E[r, l] = law_quantile(cd, row, E[r, l])
+    # the other rows' means, each row once
     for r in range(k):
-        m = means[r]
-        for l in range(L):
-            E[r, l] += m
+        if not _plain_row(r, orow, nonnormal):
+            m = means[r]
+            for l in range(L):
+                E[r, l] += m
 
 
 @nb.njit(cache=True, inline="always")
