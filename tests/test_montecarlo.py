@@ -164,6 +164,26 @@ def test_lane_kernel_equals_the_one_sample_helpers_bitwise():
         assert np.array_equal(X[i], x)
 
 
+@pytest.mark.parametrize("k", [24, 7])
+def test_lane_first_order_deviation_is_j_times_e_summed_in_order(k):
+    """_lane_linear (J e per lane, pairs of parameters, rotation-free pairs on three rows)
+    equals NumPy's column-by-column sum in parameter order, bit for bit."""
+    from kinrel.reliability.montecarlo.kernels import LANES, _lane_linear
+
+    rng = np.random.default_rng(4)
+    J = rng.normal(size=(6, k))
+    J[3:, 0:2] = 0.0  # a rotation-free pair
+    J[3:, 4] = 0.0  # half a pair: the full pass
+    J[:, 5] = 0.0
+    E = rng.normal(size=(k, LANES))
+    XL = np.empty((7, LANES))
+    _lane_linear(J, E, XL)
+    ref = np.zeros((6, LANES))
+    for j in range(k):
+        ref = ref + J[:, j:j + 1] * E[j]
+    assert np.array_equal(XL[:6], ref)
+
+
 # ----------------------------------------------------------------------------- anchors
 @pytest.mark.parametrize("r", [1.0, 2.0, 3.0])
 @pytest.mark.parametrize("base", [False, True])
