@@ -166,8 +166,8 @@ def test_lane_kernel_equals_the_one_sample_helpers_bitwise():
 
 @pytest.mark.parametrize("k", [24, 7])
 def test_lane_first_order_deviation_is_j_times_e_summed_in_order(k):
-    """_lane_linear (J e per lane, pairs of parameters, rotation-free pairs on three rows)
-    equals NumPy's column-by-column sum in parameter order, bit for bit."""
+    """_lane_linear (J e per lane, four parameters per pass, then the rest) equals NumPy's
+    column-by-column sum in parameter order, bit for bit."""
     from kinrel.reliability.montecarlo.kernels import LANES, _lane_linear
 
     rng = np.random.default_rng(4)

@@ -398,7 +398,7 @@ def _lane_margins(dcodes, dparams, P, M):
 
 @nb.njit(cache=True, inline="always")
 def _lane_linear_rows(J, E, XL, j0, j1, L):
-    """XL[r, l] += J[r, j] E[j, l] for j = j0 .. j1 - 1 in turn, the six rows at once."""
+    """XL[r, l] += J[r, j] E[j, l] for j = j0 .. j1 - 1 (at most 4) in turn, the six rows at once."""
     for jj in range(j0, j1):
         v0 = J[0, jj]
         v1 = J[1, jj]
@@ -417,43 +417,57 @@ def _lane_linear_rows(J, E, XL, j0, j1, L):
 
 
 @nb.njit(cache=True)
-def _lane_linear_pair(J, E, XL, r0, j, L):
-    """XL[r, l] += J[r, j] E[j, l], then J[r, j+1] E[j+1, l], for the three rows r0 .. r0 + 2."""
-    a0 = J[r0, j]
-    a1 = J[r0, j + 1]
-    b0 = J[r0 + 1, j]
-    b1 = J[r0 + 1, j + 1]
-    c0 = J[r0 + 2, j]
-    c1 = J[r0 + 2, j + 1]
-    for l in range(L):
-        e0 = E[j, l]
-        e1 = E[j + 1, l]
-        XL[r0, l] = (XL[r0, l] + a0 * e0) + a1 * e1
-        XL[r0 + 1, l] = (XL[r0 + 1, l] + b0 * e0) + b1 * e1
-        XL[r0 + 2, l] = (XL[r0 + 2, l] + c0 * e0) + c1 * e1
-
-
-@nb.njit(cache=True)
 def _lane_linear(J, E, XL):
     """XL[:6, l] = J e of lane l (the first-order deviation), summed over the parameters in order.
 
-    Two parameters per pass over the lanes and three rows, each row's running sum kept in a
-    register across them: the additions of ``XL[r, l] += J[r, j] E[j, l]`` for j = 0, 1, ...
-    in that order. The pass of the rotation rows is left out for a pair whose rotation rows
-    are zero (length parameters: they move the tool, never turn it): skipping ``+ 0 * e``
-    leaves every sum as it is. The coefficients of a pass are named scalars on purpose:
-    written as a loop over the rows, they are reloaded per lane and the pass runs 2.5 times slower.
+    Four parameters per pass over the lanes, each row's running sum kept in a register
+    across them: the additions of ``XL[r, l] += J[r, j] E[j, l]`` for j = 0, 1, ... in that
+    order, with a quarter of the loads and stores. The 24 coefficients of a pass are named
+    scalars on purpose: written as a loop over the rows, they are reloaded per lane and the
+    pass runs 2.5 times slower.
     """
     k, L = E.shape
     for r in range(6):
         for l in range(L):
             XL[r, l] = 0.0
     j = 0
-    while j + 2 <= k:
-        _lane_linear_pair(J, E, XL, 0, j, L)
-        if J[3, j] != 0.0 or J[3, j + 1] != 0.0 or J[4, j] != 0.0 or J[4, j + 1] != 0.0 or J[5, j] != 0.0 or J[5, j + 1] != 0.0:
-            _lane_linear_pair(J, E, XL, 3, j, L)
-        j += 2
+    while j + 4 <= k:
+        a0 = J[0, j]
+        a1 = J[0, j + 1]
+        a2 = J[0, j + 2]
+        a3 = J[0, j + 3]
+        b0 = J[1, j]
+        b1 = J[1, j + 1]
+        b2 = J[1, j + 2]
+        b3 = J[1, j + 3]
+        c0 = J[2, j]
+        c1 = J[2, j + 1]
+        c2 = J[2, j + 2]
+        c3 = J[2, j + 3]
+        d0 = J[3, j]
+        d1 = J[3, j + 1]
+        d2 = J[3, j + 2]
+        d3 = J[3, j + 3]
+        f0 = J[4, j]
+        f1 = J[4, j + 1]
+        f2 = J[4, j + 2]
+        f3 = J[4, j + 3]
+        g0 = J[5, j]
+        g1 = J[5, j + 1]
+        g2 = J[5, j + 2]
+        g3 = J[5, j + 3]
+        for l in range(L):
+            e0 = E[j, l]
+            e1 = E[j + 1, l]
+            e2 = E[j + 2, l]
+            e3 = E[j + 3, l]
+            XL[0, l] = (((XL[0, l] + a0 * e0) + a1 * e1) + a2 * e2) + a3 * e3
+            XL[1, l] = (((XL[1, l] + b0 * e0) + b1 * e1) + b2 * e2) + b3 * e3
+            XL[2, l] = (((XL[2, l] + c0 * e0) + c1 * e1) + c2 * e2) + c3 * e3
+            XL[3, l] = (((XL[3, l] + d0 * e0) + d1 * e1) + d2 * e2) + d3 * e3
+            XL[4, l] = (((XL[4, l] + f0 * e0) + f1 * e1) + f2 * e2) + f3 * e3
+            XL[5, l] = (((XL[5, l] + g0 * e0) + g1 * e1) + g2 * e2) + g3 * e3
+        j += 4
     _lane_linear_rows(J, E, XL, j, k, L)
 
 
