@@ -31,7 +31,7 @@ import numpy as np
 
 import kinrel.domains as D
 from bench_fk import cpu_best
-from kinrel._numba.rng import seed_key
+from kinrel._numba.rng import ZIG_R, normals_lanes, seed_key
 from kinrel.domains.encoding import contains_lanes
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import matrix_to_rotvec
@@ -107,16 +107,16 @@ def _stages(stage, n, key, kinds, vals, c0, s0, pmap, cidx, consts, means, codes
     (1 normals, 2 L z and laws, 4 exact chain, 8 membership, 16 first-order membership);
     the others work on the arrays of the first group."""
     L = KL.LANES
-    S, I, W, U, Z, E, P, C, Sn, F = KL.lane_scratch(means.shape[0])
+    S, Z, E, P, C, Sn, F = KL.lane_scratch(means.shape[0])
     XL = np.empty((7, L))
     G = np.empty(L, dtype=np.bool_)
-    KL._lane_normals(key, 0, S, I, U, W, Z)
+    normals_lanes(key, 0, S, Z)
     KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
     KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
     acc = 0
     for g0 in range(0, n, L):
         if stage & 1:
-            KL._lane_normals(key, g0, S, I, U, W, Z)
+            normals_lanes(key, g0, S, Z)
         if stage & 2:
             KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
         if stage & 4:
@@ -136,7 +136,7 @@ def profile_stages(cp, key):
     """ns/sample (one thread, CPU time) of each stage of the fused kernel's lane loop."""
     n = 1 << 20
     args = (np.uint64(key), *cp.args())
-    stages = (("normals (24 per sample, ziggurat on the counter stream)", 1), ("L z + laws", 2),
+    stages = (("normals (24 per sample, 1024-layer ziggurat, counter stream)", 1), ("L z + laws", 2),
               ("exact chain (12 rotations, 12 translations, 2 constants)", 4), ("membership", 8),
               ("first-order membership (cv: J e, 6 x 24)", 16))
     _stages(31, 64, *args)  # compile
@@ -187,6 +187,8 @@ def main():
     print(f"   where the time goes, one thread, CPU time: fused kernel {t1c:.1f} ns/sample ({tlc:.1f} with the cv)")
     for name, ns in stages:
         print(f"     {name:58s} {ns:6.1f} ns/sample")
+    rej = 1.0 - float(np.mean(ZIG_R))
+    print(f"     (the ziggurat's fast path rejects {100 * rej:.2f} % of draws: {24 * rej:.2f} slow-path normals per sample)")
     # --- 2. time to +-5e-4
     print("\n2. time to a 95% half-width of 5e-4 (kinrel 'auto' vs plain NumPy MC)")
     z = 1.959963984540054

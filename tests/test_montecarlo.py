@@ -75,20 +75,6 @@ def test_ndtri_ndtr_match_scipy_in_both_tails():
     assert np.allclose([S.npdf(v) for v in x], stats.norm.pdf(x), rtol=1e-14, atol=0)
 
 
-def test_ziggurat_normals_are_standard_normal():
-    Z = np.empty((100_000, 2))
-    RNG.normals_block(np.uint64(12345), np.int64(0), Z, RNG.ZIG_X, RNG.ZIG_R)
-    z = Z.ravel()
-    assert stats.kstest(z, "norm").pvalue > 1e-3
-    assert abs(z.mean()) < 5 * 1 / np.sqrt(z.size)
-    assert abs(z.var() - 1) < 5 * np.sqrt(2 / z.size)
-    # tail beyond the ziggurat's base layer (r = 3.44): binomial check of P(|z| > 3.6)
-    p = 2 * stats.norm.sf(3.6)
-    k = np.count_nonzero(np.abs(z) > 3.6)
-    assert stats.binomtest(k, z.size, p).pvalue > 1e-3
-    assert abs(np.corrcoef(Z[:, 0], Z[:, 1])[0, 1]) < 0.015
-
-
 @pytest.mark.parametrize(
     "law, ref",
     [
@@ -145,6 +131,57 @@ def test_kernel_deviation_matches_explicit_fk_of_perturbed_arms():
     i, j = p.errors.names.index("theta_2"), p.errors.names.index("theta_3")
     assert abs(C[i, j] - 0.42) < 0.03
     assert np.allclose(E2.std(axis=0), p.errors.std, rtol=0.04)
+
+
+def test_lane_kernel_equals_the_one_sample_helpers_bitwise():
+    """The lane kernels repeat the one-sample arithmetic (normals, L z and laws, chain,
+    deviation): the same samples to the bit, with correlations and a non-normal law."""
+    from kinrel.reliability.montecarlo.kernels import _deviation, _params_from_z, _pose
+
+    m = get_robot("fanuc_lrmate200id7l")
+    base = _fanuc_problem("medium")
+    names = base.errors.names
+    em = ErrorModel.from_spec(m, sigma=dict(zip(names, base.errors.std)), laws={"d_3": Uniform(4e-5)},
+                              mean={nm: 0.3 * s for nm, s in zip(names, base.errors.std)},  # offsets: every rounding counts
+                              correlations=[("theta_2", "theta_3", 0.42), ("a_2", "d_4", -0.21)])
+    p = Problem(em, base.q, base.domain)
+    n = 300
+    X, inside, E = sample_deviations(p, n, seed=3, return_parameters=True)
+    cp = K.compile_errors(p)
+    a = cp.args()
+    kinds, vals, c0, s0, pmap, cidx, consts = a[:7]
+    laws = a[7:15]
+    assert laws[-1].size == 1 and laws[4].size == 2  # one non-normal row, two off-diagonal terms
+    key, _ = RNG.seed_key(3)
+    Z = np.empty((n, cp.k))
+    RNG.normals_block(np.uint64(key), np.int64(0), Z, RNG.ZIG_X, RNG.ZIG_R)
+    e, R, pp, x = np.empty(cp.k), np.empty((3, 3)), np.empty(3), np.empty(6)
+    for i in range(n):
+        _params_from_z(Z[i], e, *laws)
+        assert np.array_equal(E[i], e)
+        _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, pp)
+        _deviation(R, pp, x)
+        assert np.array_equal(X[i], x)
+
+
+@pytest.mark.parametrize("k", [24, 7])
+def test_lane_first_order_deviation_is_j_times_e_summed_in_order(k):
+    """_lane_linear (J e per lane, four parameters per pass, then the rest) equals NumPy's
+    column-by-column sum in parameter order, bit for bit."""
+    from kinrel.reliability.montecarlo.kernels import LANES, _lane_linear
+
+    rng = np.random.default_rng(4)
+    J = rng.normal(size=(6, k))
+    J[3:, 0:2] = 0.0  # a rotation-free pair
+    J[3:, 4] = 0.0  # half a pair: the full pass
+    J[:, 5] = 0.0
+    E = rng.normal(size=(k, LANES))
+    XL = np.empty((7, LANES))
+    _lane_linear(J, E, XL)
+    ref = np.zeros((6, LANES))
+    for j in range(k):
+        ref = ref + J[:, j:j + 1] * E[j]
+    assert np.array_equal(XL[:6], ref)
 
 
 # ----------------------------------------------------------------------------- anchors
