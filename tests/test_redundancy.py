@@ -210,7 +210,10 @@ def test_search_covers_every_solution_and_none_beats_its_optimum(name):
 @pytest.mark.parametrize("name", ["franka_panda", "xarm7"])
 @pytest.mark.parametrize("pose", ["ready", "pick_low", "side"])
 def test_documented_gain_checked_by_exact_monte_carlo(name, pose):
-    """The gain of the most reliable self-motion point over the documented configuration (docs/maps.md)."""
+    """The gain of the most reliable self-motion point over the documented configuration (docs/maps.md).
+
+    The six cases make 24 interval checks: each interval is at 99.8 % (Bonferroni for the family
+    at 95 %), so one seed does not decide whether a sound sampler passes."""
     m = _arm(name)
     errors, dom = _errors(m), _domain()
     q0 = np.radians(POSES[name][pose])
@@ -218,7 +221,7 @@ def test_documented_gain_checked_by_exact_monte_carlo(name, pose):
     res = optimise_redundancy(errors, dom, T, q_default=q0)
     mc = {}
     for key, q in (("default", q0), ("best", res.best.q)):
-        r = estimate(Problem(errors, q, dom, key), "mc", ci_half_width=2e-3, seed=11)
+        r = estimate(Problem(errors, q, dom, key), "mc", ci_half_width=3e-3, confidence=0.998, seed=11)
         a = estimate(Problem(errors, q, dom, key), "analytic")
         assert abs(r.reliability - a.reliability) <= r.half_width + a.details["error_estimate"], key
         mc[key] = r
