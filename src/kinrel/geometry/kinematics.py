@@ -145,15 +145,23 @@ def _plan(model: RobotModel) -> _Plan:
     plan = _Plan(model.n, len(model.parameter_names), (ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts),
                  (full.kinds, full.values, full.joints, full.params, full.const_index, full.consts),
                  (ci, cv) if exact else None, mech, np.ascontiguousarray(model.coupling),
-                 np.ascontiguousarray(model.limits))
+                 _read_only(model.limits))
     _PLANS[model] = plan
     return plan
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 read-only copy (the kernels' limits are always read-only: one compiled signature)."""
+    out = np.array(a, dtype=np.float64, order="C")
+    out.setflags(write=False)
+    return out
 
 
 #: The kernels' ``check`` for mechanical angles (nothing), for user angles by limits policy.
 _UNCHECKED = 0
 _CHECK_LIMITS = {"raise": 2, "warn": 2, "ignore": 1}
 _NO_LIMITS = np.zeros((0, 2))  # the kernels read the limits only when they check them
+_NO_LIMITS.setflags(write=False)  # read-only like every plan's limits: one kernel signature
 
 
 @lru_cache(maxsize=None)
@@ -166,7 +174,10 @@ def _identity_rows(n: int) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- checked entry points
 def _flat(model: RobotModel, qm: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     """Mechanical angles (..., n) as a C-contiguous (N, n) array, and the batch shape."""
-    return np.ascontiguousarray(qm.reshape(-1, model.n)), qm.shape[:-1]
+    flat = qm.reshape(-1, model.n)
+    if not (flat.flags.c_contiguous and flat.flags.writeable):  # one kernel signature (see _user_rows)
+        flat = np.array(flat, order="C")
+    return flat, qm.shape[:-1]
 
 
 def fk_chain(chain: Chain, qm: np.ndarray) -> np.ndarray:
@@ -277,8 +288,10 @@ def _user_rows(plan: _Plan, q: ArrayLike, limits: Limits) -> tuple[np.ndarray, t
     if qa.ndim == 0 or qa.shape[-1] != n:
         return None
     flat = qa.reshape(-1, n)
-    if not flat.flags.c_contiguous:
-        flat = np.ascontiguousarray(flat)
+    if not (flat.flags.c_contiguous and flat.flags.writeable):
+        # one kernel signature: Numba compiles a read-only array (a model's stored
+        # configuration) as a type of its own, seconds of a first run
+        flat = np.array(flat, order="C")
     if plan.rows is None:
         return flat @ plan.coupling.T, plan.mech, check, qa.shape[:-1]
     return flat, plan.rows, check, qa.shape[:-1]
