@@ -150,10 +150,15 @@ def main():
         print(f"\n5. kill and resume: killed after {len(before)} of {d['chunks']} chunks were written; the resumed run "
               f"loaded {d['chunks_loaded']}, computed {d['chunks_computed']} (recomputed finished chunks: "
               f"{len(recomputed)}); finished chunk files untouched: {untouched}")
-        full = maps.joint_map(E, D, study.target("medium").q, (2, 3), RANGES, (n4, n4), method="cv", seed=3,
-                              ci_half_width=1e-3, execution=Execution(chunk_size=200))
+        # the reference: the same command, not interrupted (the study's map applies the robot's
+        # keep-out, which an in-process joint_map without keep_out would not)
+        args_full = [a if a != str(out) else str(Path(tmp) / "full") for a in args]
+        r = subprocess.run([sys.executable, *cli, *args_full, "--json"], capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(f"uninterrupted run failed: {r.stderr}")
+        full = maps.ReliabilityMap.from_npz(Path(tmp) / "full" / "map.npz")
         m2 = maps.ReliabilityMap.from_npz(out / "map.npz")
-        print(f"   resumed map equals an uninterrupted run: "
+        print(f"   resumed map equals an uninterrupted run of the same command: "
               f"{all(np.array_equal(getattr(full, k), getattr(m2, k), equal_nan=True) for k in full.ARRAYS)}")
     print(f"\nload average at the end {os.getloadavg()[0]:.2f} (other processes share these 2 CPUs)")
 
