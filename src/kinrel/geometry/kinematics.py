@@ -319,7 +319,8 @@ def fk(model: RobotModel, q: ArrayLike, *, limits: Limits = "raise") -> np.ndarr
         N = flat.shape[0]
         out = np.empty((N, 4, 4))
         # below SERIAL_BELOW pose by pose: a first small call does not compile the lane code (seconds)
-        if (_fk_poses if N < SERIAL_BELOW else _fk_parallel)(*plan.fk, flat, *rows, plan.limits, check, out):
+        kernel: Any = _fk_poses if N < SERIAL_BELOW else _fk_parallel
+        if kernel(*plan.fk, flat, *rows, plan.limits, check, out):
             return out.reshape(batch + (4, 4))
     return fk_checked(model, _mechanical(model, q, limits))
 
