@@ -315,6 +315,7 @@ def test_import_robots_and_calibrations_are_transactional_and_idempotent(engine,
         ("serial,commissioned,model\nR9,2024-01-01,no_such_robot\n", KinrelError, "line 2: .*robot"),
         ("serial,commissioned\nR9,2024-01-01\n", KinrelError, "line 2: model/study"),
         ("serial,cell\nR9,c\n", KinrelError, "line 2: expected a 'commissioned' date"),
+        ("name,commissioned\nR9,2024-01-01\n", KinrelError, r"line 1: expected a 'serial' column, got name"),
     ]:
         n = counts(engine)
         with pytest.raises(exc, match=match):

@@ -538,8 +538,8 @@ def _read_rows(path, kind: str, serial: str | None):
         digest = ""  # read_csv_rows says what is wrong
     header_line, header, rows = read_csv_rows(name, where, kind)
     if serial is None and "serial" not in header:
-        raise KinrelError(f"{where}: line {header_line}: expected a 'serial' column (or give --serial), "
-                          f"got {', '.join(header)}")
+        alt = "" if kind == "robots" else " (or give --serial)"
+        raise KinrelError(f"{where}: line {header_line}: expected a 'serial' column{alt}, got {', '.join(header)}")
     out = []
     for lineno, text in rows:
         cells = next(csv.reader([text]))
