@@ -433,7 +433,7 @@ def import_robots(engine, path, *, model: str | None = None, study=None) -> Impo
     the same model, cell, commissioning date and study text is skipped; with different ones
     the file is rejected, naming the line; the same file twice adds nothing.
     """
-    from sqlalchemy import insert, select
+    from sqlalchemy import select
 
     where, digest, recs = _read_rows(path, "robots", None)
     base = Path(os.fspath(path)).parent
@@ -461,7 +461,7 @@ def import_robots(engine, path, *, model: str | None = None, study=None) -> Impo
         lines[values["serial"]] = ln
         parsed.append((ln, values))
     with _writer(engine) as conn, conn.begin():
-        if conn.execute(select(imports.c.id).where(imports.c.kind == "robots", imports.c.sha256 == digest)).first() is not None:
+        if _file_known(conn, "robots", digest):
             return ImportResult("robots", os.fspath(path), digest, len(parsed), 0, 0, True)
         stored = {}
         wanted = sorted(lines)
@@ -480,8 +480,7 @@ def import_robots(engine, path, *, model: str | None = None, study=None) -> Impo
                 continue
             _insert_robot(conn, values)
             added += 1
-        conn.execute(insert(imports).values(kind="robots", sha256=digest, filename=os.fspath(path)[-1000:], rows=added,
-                                            imported=_now()))
+        _record_file(conn, "robots", path, digest, added)
     return ImportResult("robots", os.fspath(path), digest, len(parsed), added, skipped, False)
 
 
@@ -603,23 +602,37 @@ def _insert_checks(conn, per_robot: Mapping[int, list[tuple[int | None, dict]]],
     return len(new_rows), skipped, new_rows
 
 
+def _file_known(conn, kind: str, digest: str) -> bool:
+    """Whether a file of this kind with this SHA-256 was imported before."""
+    from sqlalchemy import select
+
+    return conn.execute(select(imports.c.id).where(imports.c.kind == kind, imports.c.sha256 == digest)).first() is not None
+
+
+def _record_file(conn, kind: str, path, digest: str, rows: int) -> int:
+    """Store an imported file's row (its SHA-256 makes a second import of it add nothing); its id."""
+    from sqlalchemy import insert
+
+    return int(conn.execute(insert(imports).values(kind=kind, sha256=digest, filename=os.fspath(path)[-1000:], rows=rows,
+                                                   imported=_now())).inserted_primary_key[0])
+
+
 def _import(engine, path, kind: str, parsed: list, where: str, digest: str, validate, table) -> ImportResult:
     """One file's rows ``(line, serial, row)`` in one transaction: nothing if its SHA-256 is known."""
-    from sqlalchemy import insert, select
+    from sqlalchemy import insert
 
     first_line: dict[str, int] = {}
     for ln, s, _ in parsed:
         first_line.setdefault(s, ln)
     with _writer(engine) as conn, conn.begin():
-        if conn.execute(select(imports.c.id).where(imports.c.kind == kind, imports.c.sha256 == digest)).first() is not None:
+        if _file_known(conn, kind, digest):
             return ImportResult(kind, os.fspath(path), digest, len(parsed), 0, 0, True)
         ids = _robot_ids(conn, first_line, where, first_line, lock=True)
         per: dict[int, list] = {}
         for ln, s, row in parsed:
             per.setdefault(ids[s], []).append((ln, row))
         added, skipped, rows = validate(conn, per, {v: k for k, v in ids.items()}, where)
-        iid = conn.execute(insert(imports).values(kind=kind, sha256=digest, filename=os.fspath(path)[-1000:],
-                                                  rows=added, imported=_now())).inserted_primary_key[0]
+        iid = _record_file(conn, kind, path, digest, added)
         if "import_id" in table.c:
             for r in rows:
                 r["import_id"] = iid
