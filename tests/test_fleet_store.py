@@ -328,7 +328,8 @@ def test_import_robots_and_calibrations_are_transactional_and_idempotent(engine,
     r = import_calibrations(engine, cals)
     assert (r.added, r.skipped) == (2, 0) and import_calibrations(engine, cals).already_imported
     again = write(tmp_path / "cal2.csv", "serial,hours,date,gamma\nR1,500,2024-03-01,0.85\nR3,900,2024-04-01,\n")
-    assert (import_calibrations(engine, again).added, import_calibrations(engine, again).skipped) == (1, 0)
+    r = import_calibrations(engine, again)
+    assert (r.added, r.skipped) == (1, 1)  # R3 new, R1's identical row present
     n = counts(engine)
     for text, match in [("serial,hours,date\nR4,100,2024-05-01\nR1,500,2024-03-09\n", "line 3: robot 'R1' already has a calibration"),
                         ("serial,hours,date,gamma\nR4,100,2024-05-01,1.5\n", "line 2: gamma"),
