@@ -150,6 +150,14 @@ def _plan(model: RobotModel) -> _Plan:
     return plan
 
 
+def _kernel_rows(flat: np.ndarray) -> np.ndarray:
+    """Joint angles (N, n) as the kernels take them, C-contiguous and writable: Numba compiles a
+    read-only array (a model's stored configuration) as a type of its own, seconds of a first run."""
+    if flat.flags.c_contiguous and flat.flags.writeable:
+        return flat
+    return np.array(flat, order="C")
+
+
 def _read_only(a: np.ndarray) -> np.ndarray:
     """A C-contiguous float64 read-only copy (the kernels' limits are always read-only: one compiled signature)."""
     out = np.array(a, dtype=np.float64, order="C")
@@ -174,10 +182,7 @@ def _identity_rows(n: int) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- checked entry points
 def _flat(model: RobotModel, qm: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     """Mechanical angles (..., n) as a C-contiguous (N, n) array, and the batch shape."""
-    flat = qm.reshape(-1, model.n)
-    if not (flat.flags.c_contiguous and flat.flags.writeable):  # one kernel signature (see _user_rows)
-        flat = np.array(flat, order="C")
-    return flat, qm.shape[:-1]
+    return _kernel_rows(qm.reshape(-1, model.n)), qm.shape[:-1]
 
 
 def fk_chain(chain: Chain, qm: np.ndarray) -> np.ndarray:
@@ -287,11 +292,7 @@ def _user_rows(plan: _Plan, q: ArrayLike, limits: Limits) -> tuple[np.ndarray, t
     n = plan.n
     if qa.ndim == 0 or qa.shape[-1] != n:
         return None
-    flat = qa.reshape(-1, n)
-    if not (flat.flags.c_contiguous and flat.flags.writeable):
-        # one kernel signature: Numba compiles a read-only array (a model's stored
-        # configuration) as a type of its own, seconds of a first run
-        flat = np.array(flat, order="C")
+    flat = _kernel_rows(qa.reshape(-1, n))
     if plan.rows is None:
         return flat @ plan.coupling.T, plan.mech, check, qa.shape[:-1]
     return flat, plan.rows, check, qa.shape[:-1]
