@@ -406,8 +406,7 @@ def cv_statistics(ny: ArrayLike, nc: ArrayLike, nyc: ArrayLike, n: ArrayLike, r_
     resid = np.maximum(vy - np.where(pos, cov * cov / safe_vc, 0.0), 0.0)
     disc = ny + nc - 2 * nyc
     resid = np.where(disc < 30, np.maximum(resid, wilson_bounds(disc, n, z)[1]), resid)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vrf = np.where(resid > 0, vy / np.where(resid > 0, resid, 1.0), np.inf)
+    vrf = np.where(resid > 0, vy / np.where(resid > 0, resid, 1.0), np.inf)
     return est, z * np.sqrt(resid / n), b, vrf, disc
 
 
