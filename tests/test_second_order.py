@@ -215,11 +215,15 @@ def _insertion_problem(scale, q_deg):
     return Problem(st.errors.scaled(scale), np.deg2rad(q_deg), st.tolerance)
 
 
-@pytest.mark.parametrize("scale,q_deg", [
+#: (sigma scale, joints in deg) of the moment checks against exact sampling (1e6 fast, 1e7 slow).
+MOMENT_CASES = [
     (1.0, [0, 50, 20, 0, -110, 0]),          # the insertion study's extended target
     (5.0, [0, 50, 33.2, 0, -123.2, 0]),     # elbow 2 deg from stretched, sigma x5
     (20.0, [0, 50, 33.2, 0, -123.2, 0]),    # and x20
-])
+]
+
+
+@pytest.mark.parametrize("scale,q_deg", MOMENT_CASES)
 def test_second_order_moments_against_exact_monte_carlo(scale, q_deg):
     from kinrel.reliability.montecarlo import sample_deviations
 
@@ -481,11 +485,7 @@ def test_study_file_generalised_normal_errors(tmp_path, law, message):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scale,q_deg", [
-    (1.0, [0, 50, 20, 0, -110, 0]),          # the insertion study's extended target
-    (5.0, [0, 50, 33.2, 0, -123.2, 0]),     # elbow 2 deg from stretched, sigma x5
-    (20.0, [0, 50, 33.2, 0, -123.2, 0]),    # and x20
-])
+@pytest.mark.parametrize("scale,q_deg", MOMENT_CASES)
 def test_second_order_moments_against_1e7_exact_samples(scale, q_deg):
     # the reference: 1e7 samples of the exact kinematics (ten independent streams of 1e6, summed)
     from kinrel.reliability.montecarlo import sample_deviations
