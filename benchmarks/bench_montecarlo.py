@@ -107,12 +107,12 @@ def _stages(stage, n, key, kinds, vals, c0, s0, pmap, cidx, consts, means, codes
     (1 normals, 2 L z and laws, 4 exact chain, 8 membership, 16 first-order membership);
     the others work on the arrays of the first group."""
     L = KL.LANES
-    S, Z, E, P, C, Sn, F = KL.lane_scratch(means.shape[0])
+    S, Z, E, P, W, F = KL.lane_scratch(means.shape[0])
     XL = np.empty((7, L))
     G = np.empty(L, dtype=np.bool_)
     normals_lanes(key, 0, S, Z)
     KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-    KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+    KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
     acc = 0
     for g0 in range(0, n, L):
         if stage & 1:
@@ -120,7 +120,7 @@ def _stages(stage, n, key, kinds, vals, c0, s0, pmap, cidx, consts, means, codes
         if stage & 2:
             KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
         if stage & 4:
-            KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
         if stage & 8:
             contains_lanes(dcodes, dparams, P, F)
             for l in range(L):

@@ -133,15 +133,18 @@ def test_kernel_deviation_matches_explicit_fk_of_perturbed_arms():
     assert np.allclose(E2.std(axis=0), p.errors.std, rtol=0.04)
 
 
-def test_lane_kernel_equals_the_one_sample_helpers_bitwise():
+@pytest.mark.parametrize("scale", [1.0, 30.0])
+def test_lane_kernel_equals_the_one_sample_helpers_bitwise(scale):
     """The lane kernels repeat the one-sample arithmetic (normals, L z and laws, chain,
-    deviation): the same samples to the bit, with correlations and a non-normal law."""
-    from kinrel.reliability.montecarlo.kernels import _deviation, _params_from_z, _pose
+    deviation): the same samples to the bit, with correlations and a non-normal law. At
+    30 x the sigmas, rotation deviations of about 0.02-0.04 rad put some lanes of most lane
+    groups past SERIES_MAX: the lane kernel's general path (sin/cos where needed) is checked."""
+    from kinrel.reliability.montecarlo.kernels import SERIES_MAX, _deviation, _params_from_z, _pose
 
     m = get_robot("fanuc_lrmate200id7l")
     base = _fanuc_problem("medium")
     names = base.errors.names
-    em = ErrorModel.from_spec(m, sigma=dict(zip(names, base.errors.std)), laws={"d_3": Uniform(4e-5)},
+    em = ErrorModel.from_spec(m, sigma=dict(zip(names, scale * base.errors.std)), laws={"d_3": Uniform(4e-5)},
                               mean={nm: 0.3 * s for nm, s in zip(names, base.errors.std)},  # offsets: every rounding counts
                               correlations=[("theta_2", "theta_3", 0.42), ("a_2", "d_4", -0.21)])
     p = Problem(em, base.q, base.domain)
@@ -162,6 +165,11 @@ def test_lane_kernel_equals_the_one_sample_helpers_bitwise():
         _pose(kinds, vals, c0, s0, pmap, cidx, consts, e, R, pp)
         _deviation(R, pp, x)
         assert np.array_equal(X[i], x)
+    rot = [names.index(nm) for nm in names if nm.startswith(("theta", "alpha"))]
+    big = np.abs(E[:, rot]) >= SERIES_MAX  # the deviation the kernel tests (mean included)
+    assert big.any() == (scale > 1.0)  # the general path was taken, or never
+    if scale > 1.0:
+        assert big[:256].reshape(4, 64, -1).any(axis=(1, 2)).all() and not big.all()
 
 
 @pytest.mark.parametrize("k", [24, 7])

@@ -6,7 +6,7 @@ Darling with its asymptotic law for a fully specified F (Marsaglia & Marsaglia 2
 against Stephens' critical values), a chi-square over equiprobable bins, exact tail
 probabilities with binomial tests, the sample moments' standard errors), correlations
 against their N(0, 1/n) law with a Bonferroni bound, and the stream's definition
-(mix64 of the counter, layer from the low bits, abscissa from the top 53) re-implemented in
+(mix64 of the counter, layer from the low bits, abscissa from the top 52) re-implemented in
 NumPy. Negative controls show that each check detects the fault it is meant for.
 """
 import math
@@ -164,7 +164,9 @@ def _candidates(key, rows, k):
         g = _U64(0x9E3779B97F4A7C15)
         state = _mix64(_U64(key) + rows.astype(np.uint64) * g)
         bits = _mix64(state[:, None] + np.arange(1, k + 1, dtype=np.uint64)[None, :] * g)
-    u = 2.0 * ((bits >> _U64(11)).astype(np.float64) * 2.0**-53) - 1.0
+    # the top 52 bits as the mantissa of a double in [2, 4), minus 3: written here as an integer
+    # times 2^-51 (exact), not as the kernel's bit cast
+    u = (bits >> _U64(12)).astype(np.float64) * 2.0**-51 - 1.0
     return u, (bits & _U64(RNG.ZIG_LAYERS - 1)).astype(np.int64)
 
 

@@ -4,7 +4,10 @@
   ``state_i = mix64(key + i*GOLDEN)`` (SplitMix64 finaliser), so a sample's random numbers
   depend only on (seed, i), never on chunking or thread count.
 * :func:`std_normal` — Marsaglia-Tsang/Doornik ZIGNOR ziggurat (1024 layers) on that stream:
-  the rectangle index uses the low 10 bits and the abscissa the top 53 bits of one draw;
+  the rectangle index uses the low 10 bits and the abscissa the top 52 bits of one draw
+  (as the mantissa of a double in [2, 4), minus 3: integer operations and a bit cast, which
+  vectorise on any x86-64, where an int64-to-double conversion has no vector instruction
+  before AVX-512);
   :func:`normals_lanes` draws the same sequence for many samples at once (vectorised).
 * :func:`seed_key` — the 64-bit stream key of a user's seed.
 """
@@ -14,7 +17,10 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import types
 from numba.cpython.unsafe.numbers import trailing_zeros
+from numba.extending import intrinsic
 
 from kinrel._core.validation import KinrelError
 
@@ -25,7 +31,9 @@ _S30 = np.uint64(30)
 _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
+_S12 = np.uint64(12)
 _TWO53 = 1.0 / 9007199254740992.0
+_EXP2 = np.uint64(0x4000000000000000)  # the sign and exponent bits of a double in [2, 4)
 
 
 # ----------------------------------------------------------------------------- RNG
@@ -53,6 +61,18 @@ def next_u64(state):
 def u64_to_unit(x):
     """Uniform in (0, 1]: (top 53 bits + 1) * 2^-53."""
     return ((x >> _S11) + np.uint64(1)) * _TWO53
+
+
+@intrinsic
+def _bits_to_float(typingctx, x):
+    """The double whose IEEE-754 bits are the uint64 ``x`` (a bit cast, no conversion)."""
+    if x != types.uint64:
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(types.uint64), codegen
 
 
 # ----------------------------------------------------------------------------- ziggurat
@@ -88,8 +108,9 @@ ZIG_X, ZIG_R, ZIG_F = _zig_tables()
 
 @nb.njit(cache=True, inline="always")
 def zig_candidate(bits):
-    """(u, layer) of one 64-bit draw: u in (-1, 1) from the top 53 bits, the layer from the low bits."""
-    return 2.0 * (np.int64(bits >> _S11) * _TWO53) - 1.0, np.int64(bits & _MASK)  # < 2^53: exact as int64
+    """(u, layer) of one 64-bit draw: u in [-1, 1) on the grid of 2^-51 from the top 52 bits (the
+    mantissa of a double in [2, 4), exact minus 3), the layer from the low bits."""
+    return _bits_to_float((bits >> _S12) | _EXP2) - 3.0, np.int64(bits & _MASK)
 
 
 @nb.njit(cache=True, inline="always")
@@ -137,7 +158,7 @@ def _zig_slow(state, u, i):
 def std_normal(state, zx, zr):
     """(new state, one standard normal) by the ZIGNOR ziggurat on the counter stream.
 
-    One 64-bit draw: the top 53 bits give the abscissa, the low 10 bits the layer; the
+    One 64-bit draw: the top 52 bits give the abscissa, the low 10 bits the layer; the
     fast path (about 99.6 % of draws) is inlined, wedges and tail are in :func:`_zig_slow` (which
     uses the module tables; ``zx``/``zr`` must be ``ZIG_X``/``ZIG_R``).
     """
@@ -153,9 +174,11 @@ def normals_lanes(key, i0, S, Z):
     """Z[j, l] = normal j of sample i0 + l on its counter stream: the std_normal sequence of
     stream_state(key, i0 + l), for the Z.shape[1] lanes at once (S: (lanes,) uint64 scratch).
 
-    Per normal, a branch-free pass over the lanes (LLVM vectorises it: the 64-bit draws,
-    their abscissae and layers, the fast path's value and its acceptance test with two
-    gathers from the tables) sets one bit per lane whose draw the fast path rejects (about
+    Per normal, two branch-free passes over the lanes: the 64-bit draws, their abscissae and
+    layers (integer operations that LLVM vectorises on any x86-64), then the fast path's value
+    and its acceptance test from the two tables (kept apart, so that the first pass stays
+    vectorised where gathers are emulated by one load per lane, as on AMD Zen); the second
+    sets one bit per lane whose draw the fast path rejects (about
     0.43 % with 1024 layers); only those lanes then take the slow path on their own stream,
     in lane order, exactly what std_normal does sample by sample. Lanes go by words of 64.
     """
@@ -164,15 +187,23 @@ def normals_lanes(key, i0, S, Z):
     k, L = Z.shape
     for l in range(L):
         S[l] = stream_state(key, i0 + l)
+    layer = np.empty(64, dtype=np.int64)
     for j in range(k):
         for w0 in range(0, L, 64):
-            o = np.uint64(w0)  # unsigned lane indices: no negative-index wraparound, so the pass vectorises
-            m = np.uint64(0)
-            for l in range(min(64, L - w0)):
+            o = np.uint64(w0)  # unsigned lane indices: no negative-index wraparound, so the passes vectorise
+            nw = min(64, L - w0)
+            for l in range(nw):  # integer work only (no table): vectorises on any x86-64
                 q = o + np.uint64(l)
                 st = S[q] + GOLDEN
                 S[q] = st
                 u, ii = zig_candidate(mix64(st))
+                Z[j, q] = u
+                layer[l] = ii
+            m = np.uint64(0)
+            for l in range(nw):  # the table lookups (gathers, or one load per lane where gathers are slow)
+                q = o + np.uint64(l)
+                u = Z[j, q]
+                ii = layer[l]
                 Z[j, q] = u * zx[ii]
                 m |= np.uint64(not abs(u) < zr[ii]) << np.uint64(l)
             while m != np.uint64(0):

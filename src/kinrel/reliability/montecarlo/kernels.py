@@ -196,9 +196,9 @@ def _linear_margin(x, qM, qo, qptr, rG, rlo, rhi):
 @nb.njit(cache=True, inline="always")
 def lane_scratch(k):
     """The scratch of one lane loop for k parameters: the normals' stream states S (LANES,)
-    uint64; the lanes' Z, E (k, LANES), P (12, LANES), C, Sn (LANES,) and F (3, LANES) bool."""
+    uint64; the lanes' Z, E (k, LANES), P (12, LANES), W (4, LANES) and F (3, LANES) bool."""
     L = LANES
-    return (np.empty(L, dtype=np.uint64), np.empty((k, L)), np.empty((k, L)), np.empty((12, L)), np.empty(L), np.empty(L),
+    return (np.empty(L, dtype=np.uint64), np.empty((k, L)), np.empty((k, L)), np.empty((12, L)), np.empty((4, L)),
             np.empty((3, L), dtype=np.bool_))
 
 
@@ -253,11 +253,11 @@ def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
 
 
 @nb.njit(cache=True, inline="always")
-def _lane_small(E, pm):
-    """Whether every lane's deviation in row ``pm`` takes the series (|d| < SERIES_MAX)."""
+def _lane_small(E, pa, pb):
+    """Whether every lane's deviations in rows ``pa`` and ``pb`` take the series (|d| < SERIES_MAX)."""
     big = 0
     for l in range(LANES):
-        big += not abs(E[pm, l]) < SERIES_MAX
+        big += (not abs(E[pa, l]) < SERIES_MAX) + (not abs(E[pb, l]) < SERIES_MAX)
     return big == 0
 
 
@@ -271,54 +271,57 @@ def _series_cs(ct, st, d):
 
 
 @nb.njit(cache=True, inline="always")
-def _lane_dh(P, E, p0, ctz, stz, pz, vz, px, vx, p1, ctx, stx):
-    """One DH joint ``Rz Tz Tx Rx`` on every lane, every quantity in registers (the four
-    elementaries of :func:`_lane_pose` fused, same operations in the same order).
+def _lane_dh(P, E, W, p0, ctz, stz, pz, vz, px, vx, p1, ctx, stx):
+    """One DH joint ``Rz Tz Tx Rx`` on every lane (the four elementaries of :func:`_lane_pose`,
+    same operations in the same order, so the same bits).
 
     ``p0``/``p1`` are the parameter rows of the rotations (both all-small: the series),
     ``ctz, stz``/``ctx, stx`` their nominal cos/sin, ``pz``/``px`` the parameter rows of
-    the translations and ``vz``/``vx`` their nominal values."""
-    for l in range(LANES):
-        r00 = P[0, l]
-        r01 = P[1, l]
-        r02 = P[2, l]
-        r10 = P[3, l]
-        r11 = P[4, l]
-        r12 = P[5, l]
-        r20 = P[6, l]
-        r21 = P[7, l]
-        r22 = P[8, l]
-        q0 = P[9, l]
-        q1 = P[10, l]
-        q2 = P[11, l]
+    the translations and ``vz``/``vx`` their nominal values; W (4, LANES) is scratch.
+
+    First both rotations' cos/sin on every lane (into W), then the pose row by row: a row of
+    R (x0, x1, x2) turns about z into (y0, y1, x2), the position's entry of that row moves by
+    ``(vz + dz) x2`` (Tz: column 2, which Rz leaves) and ``(vx + dx) y0`` (Tx: the new column
+    0), and (y1, x2) turn about x. Three entries and a few scalars live at a time: with the
+    whole pose in registers (twelve values per lane and their temporaries) the loop spills on
+    16 vector registers (AVX2) and runs about a fifth slower.
+    """
+    L = LANES
+    for l in range(L):
         c, s = _series_cs(ctz, stz, E[p0, l])
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(5, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22)
-        q0, q1, q2 = times_trans(2, vz + E[pz, l], r00, r01, r02, r10, r11, r12, r20, r21, r22, q0, q1, q2)
-        q0, q1, q2 = times_trans(0, vx + E[px, l], r00, r01, r02, r10, r11, r12, r20, r21, r22, q0, q1, q2)
+        W[0, l] = c
+        W[1, l] = s
         c, s = _series_cs(ctx, stx, E[p1, l])
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = times_rot(3, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22)
-        P[0, l] = r00
-        P[1, l] = r01
-        P[2, l] = r02
-        P[3, l] = r10
-        P[4, l] = r11
-        P[5, l] = r12
-        P[6, l] = r20
-        P[7, l] = r21
-        P[8, l] = r22
-        P[9, l] = q0
-        P[10, l] = q1
-        P[11, l] = q2
+        W[2, l] = c
+        W[3, l] = s
+    for row in range(3):
+        a = 3 * row
+        for l in range(L):
+            c = W[0, l]
+            s = W[1, l]
+            x0 = P[a, l]
+            x1 = P[a + 1, l]
+            x2 = P[a + 2, l]
+            y0 = x0 * c + x1 * s  # times_rot(RZ) of the row
+            y1 = x1 * c - x0 * s
+            q = P[9 + row, l] + (vz + E[pz, l]) * x2  # times_trans(TZ), then (TX)
+            P[9 + row, l] = q + (vx + E[px, l]) * y0
+            c = W[2, l]
+            s = W[3, l]
+            P[a, l] = y0  # times_rot(RX)
+            P[a + 1, l] = y1 * c + x2 * s
+            P[a + 2, l] = x2 * c - y1 * s
 
 
 @nb.njit(cache=True)
-def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn):
+def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
     """P (12, L) = T_nom^-1 T of each lane's perturbed arm (R_dev row-major, dp); as _pose.
 
     Elementaries are applied one at a time over the lanes, except a DH joint ``Rz Tz Tx
     Rx`` whose four parameters all vary and whose rotation deviations are small on every
-    lane, which :func:`_lane_dh` applies in one pass (the usual Monte Carlo chain), and a
-    leading constant, applied once to the identity and copied to every lane.
+    lane, which :func:`_lane_dh` applies in one go (the usual Monte Carlo chain), and a
+    leading constant, applied once to the identity and copied to every lane. W (4, L) is
+    scratch (the rotations' cos/sin).
     """
     L = LANES
     T = kinds.shape[0]
@@ -328,12 +331,14 @@ def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn):
         r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = times_const(
             consts, cidx[0], r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
     lane_set(P, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+    C = W[0]
+    Sn = W[1]
     t = 1 if lead else 0
     while t < T:
         kd = kinds[t]
         if (kd == 5 and t + 3 < T and kinds[t + 1] == 2 and kinds[t + 2] == 0 and kinds[t + 3] == 3
-                and _lane_small(E, pmap[t]) and _lane_small(E, pmap[t + 3])):
-            _lane_dh(P, E, pmap[t], c0[t], s0[t], pmap[t + 1], vals[t + 1], pmap[t + 2], vals[t + 2],
+                and _lane_small(E, pmap[t], pmap[t + 3])):
+            _lane_dh(P, E, W, pmap[t], c0[t], s0[t], pmap[t + 1], vals[t + 1], pmap[t + 2], vals[t + 2],
                      pmap[t + 3], c0[t + 3], s0[t + 3])
             t += 4
             continue
@@ -351,24 +356,9 @@ def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn):
             pm = pmap[t]
             ct = c0[t]
             st = s0[t]
-            # columns (ci, cj) rotated: (1, 2) about x, (2, 0) about y, (0, 1) about z
-            ci = (kd - 2) % 3  # x (3): 1, 2; y (4): 2, 0; z (5): 0, 1
-            cj = (kd - 1) % 3
-            if _lane_small(E, pm):  # the usual case: series and rotation in one pass
+            if _lane_small(E, pm, pm):  # the usual case: the series on every lane, branch-free
                 for l in range(L):
-                    c, s = _series_cs(ct, st, E[pm, l])
-                    pa = P[ci, l]
-                    pb = P[cj, l]
-                    P[ci, l] = pa * c + pb * s
-                    P[cj, l] = pb * c - pa * s
-                    pa = P[3 + ci, l]
-                    pb = P[3 + cj, l]
-                    P[3 + ci, l] = pa * c + pb * s
-                    P[3 + cj, l] = pb * c - pa * s
-                    pa = P[6 + ci, l]
-                    pb = P[6 + cj, l]
-                    P[6 + ci, l] = pa * c + pb * s
-                    P[6 + cj, l] = pb * c - pa * s
+                    C[l], Sn[l] = _series_cs(ct, st, E[pm, l])
             else:
                 for l in range(L):
                     d = E[pm, l]
@@ -379,7 +369,7 @@ def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn):
                         sd = math.sin(d)
                         C[l] = ct * cd - st * sd
                         Sn[l] = st * cd + ct * sd
-                lane_rotate(P, kd, C, Sn)
+            lane_rotate(P, kd, C, Sn)
         t += 1
 
 
@@ -526,7 +516,7 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
     k = means.shape[0]
     L = LANES
     for t in range(t0, t1):
-        S, Z, E, P, C, Sn, F = lane_scratch(k)
+        S, Z, E, P, W, F = lane_scratch(k)
         XL = np.empty((7, L))
         G = np.empty(L, dtype=np.bool_)
         c = tcell[t]
@@ -549,7 +539,7 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
             nl = min(L, i1 - g0)
             normals_lanes(key, g0, S, Z)
             _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, C, Sn)
+            _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, W)
             contains_lanes(dcodes, dparams, P, F)
             for l in range(nl):
                 npos += F[0, l]
@@ -597,8 +587,7 @@ def _eval_points(Z, uniform, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
         Zl = np.empty((k, L))
         E = np.empty((k, L))
         P = np.empty((12, L))
-        C = np.empty(L)
-        Sn = np.empty(L)
+        W = np.empty((4, L))
         M = np.empty(L)
         XL = np.empty((6, L))
         x = np.empty(6)
@@ -606,7 +595,7 @@ def _eval_points(Z, uniform, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
         for g0 in range(b * 1024, i1, L):
             _lane_points(Z, g0, n, uniform, Zl)
             _lane_params(Zl, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
             _lane_margins(dcodes, dparams, P, M)
             nl = min(L, i1 - g0)
             for l in range(nl):
@@ -628,8 +617,7 @@ def _inside_points(Z, uniform, kinds, vals, c0, s0, pmap, cidx, consts,
         Zl = np.empty((k, L))
         E = np.empty((k, L))
         P = np.empty((12, L))
-        C = np.empty(L)
-        Sn = np.empty(L)
+        W = np.empty((4, L))
         F = np.empty((3, L), dtype=np.bool_)
         i1 = min(n, b * 1024 + 1024)
         ny = 0
@@ -638,7 +626,7 @@ def _inside_points(Z, uniform, kinds, vals, c0, s0, pmap, cidx, consts,
         for g0 in range(b * 1024, i1, L):
             _lane_points(Z, g0, n, uniform, Zl)
             _lane_params(Zl, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, C, Sn)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
             contains_lanes(dcodes, dparams, P, F)
             for l in range(min(L, i1 - g0)):
                 npos += F[0, l]
@@ -658,12 +646,12 @@ def _dev_samples(key, start, kinds, vals, c0, s0, pmap, cidx, consts,
     L = LANES
     nblk = (n + 4095) // 4096
     for b in nb.prange(nblk):
-        S, Z, El, P, C, Sn, F = lane_scratch(k)
+        S, Z, El, P, W, F = lane_scratch(k)
         i1 = min(n, b * 4096 + 4096)
         for g0 in range(b * 4096, i1, L):
             normals_lanes(key, start + g0, S, Z)
             _lane_params(Z, El, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, El, P, C, Sn)
+            _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, El, P, W)
             contains_lanes(dcodes, dparams, P, F)
             for l in range(min(L, i1 - g0)):
                 i = g0 + l
