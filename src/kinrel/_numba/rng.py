@@ -169,7 +169,7 @@ def std_normal(state, zx, zr):
     return _zig_slow(state, u, i)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def normals_lanes(key, i0, S, Z):
     """Z[j, l] = normal j of sample i0 + l on its counter stream: the std_normal sequence of
     stream_state(key, i0 + l), for the Z.shape[1] lanes at once (S: (lanes,) uint64 scratch).

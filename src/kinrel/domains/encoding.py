@@ -11,10 +11,12 @@ domain is the minimum over primitives (products and intersections are flattened)
 Everything here is allocation-free: scalars and tuples only, no arrays are created per
 call. The per-sample margin (:func:`_nb_margin`, :func:`_nb_primitive_margin6`) is inlined
 into its callers by Numba (a Numba call that passes arrays to a function that is not
-inlined reference-counts them on every call); the small helpers of a primitive and
-:func:`contains_lanes` are ordinary compiled functions, which LLVM inlines where they are
-called: inlining them in Numba's IR typed each copy again and doubled the first-run
-compilation of :func:`contains_lanes` (benchmarks/profile_compile.py).
+inlined reference-counts them on every call). :func:`contains_lanes` is inlined too, into
+the one sampling loop of each Monte Carlo kernel: as a function of its own it was compiled
+to machine code on its own and then again inside the kernel. The small helpers of a
+primitive, called several times in it, are ordinary compiled functions, which LLVM inlines
+where they are called: inlining them in Numba's IR typed each copy again and doubled the
+first-run compilation of :func:`contains_lanes` (benchmarks/profile_compile.py).
 
 Two entry families:
 
@@ -288,7 +290,7 @@ def _nb_sincos_limit(d):
     return np.sin(d), np.cos(d)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def contains_lanes(codes, params, P, F):
     """Membership of pose lanes (see the section notes), by constraint group.
 

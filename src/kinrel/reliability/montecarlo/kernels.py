@@ -215,7 +215,7 @@ def _plain_row(r, orow, nonnormal):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
     """E = means + quantile(L Z) over the lanes (same operations as _params_from_z).
 
@@ -313,7 +313,7 @@ def _lane_dh(P, E, W, p0, ctz, stz, pz, vz, px, vx, p1, ctx, stx):
             P[a + 2, l] = x2 * c - y1 * s
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
     """P (12, L) = T_nom^-1 T of each lane's perturbed arm (R_dev row-major, dp); as _pose.
 
@@ -474,7 +474,7 @@ def _lane_linear_margins(J, E, XL, x, M, qM, qo, qptr, rG, rlo, rhi):
         M[l] = _linear_margin(x, qM, qo, qptr, rG, rlo, rhi)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
     """G[l] = first-order pose J e of lane l inside the first-order domain (see linear_domain)."""
     L = E.shape[1]
@@ -510,9 +510,12 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
     with that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells).
 
     Serial and without the GIL (``count_cells`` runs disjoint task ranges on threads,
-    :func:`kinrel._numba.threads.run_ranges`), and one compiled function around the lane
-    kernels: a parallel loop, or another function level, would optimise and emit their
-    machine code again (seconds of every first run). A task's counts depend only on its row."""
+    :func:`kinrel._numba.threads.run_ranges`), and one compiled function with the lane
+    kernels inlined in it (normals, parameters, chain, membership, first-order membership: each
+    has this one call site here): a parallel loop, or a function level of their own, would
+    optimise and emit their machine code once more (seconds of every first run), and a call that
+    passes arrays costs their reference counting per lane group. A task's counts depend only on
+    its row."""
     k = means.shape[0]
     L = LANES
     for t in range(t0, t1):
