@@ -18,9 +18,9 @@ from typing import Any, Callable
 
 __all__ = ["run_ranges"]
 
-#: Ranges per thread: one more piece than threads evens out items of unequal cost a little
-#: (a Numba parallel loop splits its range into one chunk per thread).
-PIECES_PER_THREAD = 2
+#: Ranges per thread: the threads take the ranges one after the other as they finish one, so a
+#: thread slowed down (other work on the machine, a core shared with it) takes fewer of them.
+PIECES_PER_THREAD = 8
 
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
@@ -52,9 +52,10 @@ def run_ranges(kernel: Callable[..., Any], n: int, *args: Any) -> None:
 
     Notes
     -----
-    The calling thread takes a share of the ranges itself, next to ``threads - 1`` pool
-    threads; a kernel not compiled yet runs its first range alone first (it is compiled, or
-    loaded, once).
+    The items are cut into up to ``threads * PIECES_PER_THREAD`` ranges, which the calling
+    thread and ``threads - 1`` pool threads take in turn, each the next one left as it finishes
+    one; a kernel not compiled yet runs its first range alone first (it is compiled, or loaded,
+    once). Which thread runs a range changes nothing of its outputs.
     """
     import numba
 
@@ -65,16 +66,32 @@ def run_ranges(kernel: Callable[..., Any], n: int, *args: Any) -> None:
         return
     pieces = min(n, threads * PIECES_PER_THREAD)
     bounds = [(n * i) // pieces for i in range(pieces + 1)]
-    todo = list(range(pieces))
+    first = 0
     if not getattr(kernel, "signatures", True):  # not compiled yet: compile (or load) it here, once
         kernel(bounds[0], bounds[1], *args)
-        todo = todo[1:]
+        first = 1
+    pending = iter(range(first, pieces))
+    take = threading.Lock()
+    failed: list[BaseException] = []
+
+    def drain() -> None:
+        while not failed:
+            with take:
+                i = next(pending, None)
+            if i is None:
+                return
+            try:
+                kernel(bounds[i], bounds[i + 1], *args)
+            except BaseException as exc:  # stop the other threads at their next range; re-raised below
+                failed.append(exc)
+                raise
+
     pool = _executor(threads - 1)
-    mine = todo[::threads]  # every threads-th range in this thread, the others on the pool
-    futures = [pool.submit(kernel, bounds[i], bounds[i + 1], *args) for i in todo if i not in mine]
+    futures = [pool.submit(drain) for _ in range(threads - 1)]
     try:
-        for i in mine:
-            kernel(bounds[i], bounds[i + 1], *args)
+        drain()
     finally:
         for f in futures:
-            f.result()
+            f.exception()  # wait for every thread: the outputs are complete (or an error is raised) on return
+    if failed:
+        raise failed[0]
