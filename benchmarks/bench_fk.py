@@ -107,8 +107,8 @@ def main():
     C, S = np.empty_like(angles), np.empty_like(angles)
     libm_sincos(ch.values, ch.joints, sub[:2])  # compile
     sincos_lanes(angles[:8], C, S)
-    t_ser = cpu_best(lambda: kinematics._fk_serial(ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, sub, ci, cv,
-                                                   m.limits, 0, out))
+    fa = kinematics._fk_args(ch)
+    t_ser = cpu_best(lambda: kinematics._fk_block(0, sub.shape[0], *fa, sub, ci, cv, m.limits, 0, out))
     t_sc = cpu_best(lambda: sincos_lanes(angles, C, S))
     t_lm = cpu_best(lambda: libm_sincos(ch.values, ch.joints, sub))
     n_sc = int(np.sum(ch.joints >= 0))

@@ -11,7 +11,9 @@ Everything is measured in this one run on this machine and printed as ratios:
    rho(a2, d4) = -0.21): kinrel ``mc`` kernel vs a chunked vectorised NumPy
    implementation of the same computation (numpy Generator, Cholesky, batched 4x4 DH
    products, the domain's vectorised ``contains``), with the kernel's single-thread and
-   control-variate costs and the position / orientation parts counted in the same samples;
+   control-variate costs and the position / orientation parts counted in the same samples,
+   both timed back to back in ROUNDS interleaved rounds (the best of each, and the range of
+   the per-round ratios: on a shared virtual machine the load changes within seconds);
 2. time to a 95 % half-width of 5e-4 on the compact/medium/extended configurations:
    kinrel ``auto`` (wall time of the call, compilation excluded) vs plain NumPy MC, whose
    N is fixed by the binomial variance (N = z^2 R (1-R) / hw^2) times its measured cost per
@@ -41,6 +43,8 @@ from kinrel.reliability.montecarlo import kernels as KL
 from kinrel.uncertainty.errormodel import ErrorModel
 
 warnings.simplefilter("ignore")
+
+ROUNDS = 5  # interleaved rounds of the throughput comparison (part 1)
 
 
 def fanuc_problem(cfg):
@@ -162,15 +166,21 @@ def main():
     cp = K.compile_errors(pm)
     key, _ = seed_key(1)
     K.count_inside(cp, key, 0, 4096)  # compile
-    Nk = 1 << 23
-    tk, c = best(lambda: K.count_inside(cp, key, 0, Nk).sum(axis=0))
+    Nk, Nn = 1 << 22, 1 << 16
     nthreads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    t1, _ = best(lambda: K.count_inside(cp, key, 0, Nk // 4))
-    numba.set_num_threads(nthreads)
+    # interleaved rounds: kinrel and NumPy timed back to back in each, so that a change of load
+    # on the machine (other virtual machines on the host) hits both; the best of each over the rounds
+    tk = tn = t1 = np.inf
+    ratios = []
+    for _ in range(ROUNDS):
+        k_, c = best(lambda: K.count_inside(cp, key, 0, Nk).sum(axis=0), repeat=2)
+        n_, rn = best(lambda: numpy_mc(pm, Nn), repeat=1)
+        numba.set_num_threads(1)
+        t1 = min(t1, best(lambda: K.count_inside(cp, key, 0, Nk // 4), repeat=1)[0])
+        numba.set_num_threads(nthreads)
+        tk, tn = min(tk, k_), min(tn, n_)
+        ratios.append((n_ / Nn) / (k_ / Nk))
     tl, _ = best(lambda: K.count_inside(cp, key, 0, Nk // 4, linear=True))
-    Nn = 1 << 17
-    tn, rn = best(lambda: numpy_mc(pm, Nn), repeat=2)
     ns_k, ns_n = tk / Nk * 1e9, tn / Nn * 1e9
     print("\n1. exact sampling + FK + membership, FANUC 7L medium, insertion tolerance (24 errors)")
     print(f"   kinrel fused kernel : {ns_k:8.1f} ns/sample  (N = {Nk:,}, {nthreads} threads, R = {c[0] / c[3]:.5f};"
@@ -178,7 +188,8 @@ def main():
     print(f"     one thread        : {t1 / (Nk // 4) * 1e9:8.1f} ns/sample;"
           f" with the first-order control variate ({nthreads} threads): {tl / (Nk // 4) * 1e9:.1f} ns/sample")
     print(f"   plain NumPy         : {ns_n:8.1f} ns/sample  (N = {Nn:,}, R = {rn:.5f})")
-    print(f"   throughput ratio    : {ns_n / ns_k:8.1f}x")
+    print(f"   throughput ratio    : {ns_n / ns_k:8.1f}x  (best against best over {ROUNDS} interleaved rounds;"
+          f" per round {min(ratios):.1f}x to {max(ratios):.1f}x, median {np.median(ratios):.1f}x)")
     numba.set_num_threads(1)
     t1c = cpu_best(lambda: K.count_inside(cp, key, 0, Nk // 4)) / (Nk // 4) * 1e9
     tlc = cpu_best(lambda: K.count_inside(cp, key, 0, Nk // 4, linear=True)) / (Nk // 4) * 1e9

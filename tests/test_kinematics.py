@@ -299,24 +299,24 @@ def test_serial_and_parallel_kernels_agree_bitwise(name):
 
     m = get_robot(name)
     _, qm = random_q(m, np.random.default_rng(8), 1300)  # several FK work items, one partial
-    ch = m.chain()
+    fa = k._fk_args(m.chain())
     ci, cv = k._identity_rows(m.n)
+    N = qm.shape[0]
     outs = []
-    for kernel in (k._fk_poses, k._fk_serial, k._fk_parallel):  # pose by pose, lane groups, threads
-        out = np.empty((qm.shape[0], 4, 4))
-        assert kernel(ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts, qm, ci, cv, m.limits, 0, out)
+    for kernel in (k._fk_poses, lambda *a: k._fk_block(0, N, *a), k._fk_parallel):  # pose by pose, lane groups, threads
+        out = np.empty((N, 4, 4))
+        assert kernel(*fa, qm, ci, cv, m.limits, 0, out)
         outs.append(out)
     np.testing.assert_array_equal(outs[0], outs[1])
     np.testing.assert_array_equal(outs[0], outs[2])
     np.testing.assert_array_equal(np.array([k.fk_checked(m, x) for x in qm[:70]]), outs[0][:70])  # one pose a call
-    full = m._chain_full
+    ja = k._jac_args(m._chain_full)
     P = len(m.parameter_names)
     for tool_frame in (False, True):
         jac = []
-        for kernel in (k._jac_serial, k._jac_parallel):
-            Jq, Jp = np.zeros((qm.shape[0], 6, m.n)), np.zeros((qm.shape[0], 6, P))
-            assert kernel(full.kinds, full.values, full.joints, full.params, full.const_index, full.consts, qm, ci, cv, m.limits, 0,
-                          m.coupling, tool_frame, Jq, Jp)
+        for kernel in (lambda *a: k._jac_block(0, N, *a), k._jac_parallel):  # serial, threads
+            Jq, Jp = np.zeros((N, 6, m.n)), np.zeros((N, 6, P))
+            assert kernel(*ja, qm, ci, cv, m.limits, 0, m.coupling, tool_frame, Jq, Jp)
             jac.append((Jq, Jp))
         np.testing.assert_array_equal(jac[0][0], jac[1][0])
         np.testing.assert_array_equal(jac[0][1], jac[1][1])
@@ -352,7 +352,7 @@ def test_public_functions_validate_joints_once(monkeypatch):
         return check(self, q, **kw)
 
     monkeypatch.setattr(RobotModel, "check_joints", counting)
-    for name, at in (("_fk_poses", -2), ("_jac_serial", -5)):  # at: the kernels' check
+    for name, at in (("_fk_poses", -2), ("_jac_block", -5)):  # at: the kernels' check (_jac_block: the serial kernel)
         def validating(*args, _kernel=getattr(kinematics, name), _name=name, _at=at):
             ok = _kernel(*args)
             if ok and args[_at] > 0:  # a refused batch goes on to check_joints; 0: mechanical angles, unchecked

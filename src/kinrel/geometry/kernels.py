@@ -9,9 +9,9 @@ them, so a pose has the same bits whichever computes it. The kernels take a chai
 (:class:`~kinrel.geometry.model.Chain`) and joint angles (below); their Python entry points
 are in :mod:`kinrel.geometry.kinematics`.
 
-* :func:`fk_serial`, :func:`fk_parallel`, :func:`fk_poses` — batched FK (lane groups, one pose
+* :func:`_fk_block`, :func:`fk_parallel`, :func:`fk_poses` — batched FK (lane groups, one pose
   at a time for the rest; :func:`fk_poses` one pose at a time only);
-* :func:`jac_serial`, :func:`jac_parallel` — the geometric and the parameter Jacobian (exact,
+* :func:`_jac_block`, :func:`jac_parallel` — the geometric and the parameter Jacobian (exact,
   on the chain).
 
 Each kernel takes joint angles with the coupling rows of :func:`_user_block` (the identity for
@@ -49,7 +49,8 @@ def _const_trig(kinds, values, joints, plus_zero, cs, sn):
 
 @nb.njit(cache=True)
 def _free_trig(kinds, values, joints, plus_zero):
-    """(cs, sn) (E,): :func:`_const_trig` of the chain (zero where no free rotation)."""
+    """(cs, sn) (E,): :func:`_const_trig` of the chain (zero where no free rotation); called from
+    Python once per model and chain (``plus_zero``: True for the FK, False for the Jacobians)."""
     cs = np.zeros(kinds.shape[0])
     sn = np.zeros(kinds.shape[0])
     _const_trig(kinds, values, joints, plus_zero, cs, sn)
@@ -63,23 +64,6 @@ def _all_true(ok):
         if not ok[b]:
             return False
     return True
-
-
-@nb.njit(cache=True)
-def joint_rotations(kinds, joints):
-    """The elementaries (R,) that are rotations driven by a joint, in chain order: the angles
-    whose cosines and sines a lane group computes together (:func:`_fk_lanes`)."""
-    R = 0
-    for e in range(kinds.shape[0]):
-        if 3 <= kinds[e] < 6 and joints[e] >= 0:
-            R += 1
-    rj = np.empty(R, np.int64)
-    R = 0
-    for e in range(kinds.shape[0]):
-        if 3 <= kinds[e] < 6 and joints[e] >= 0:
-            rj[R] = e
-            R += 1
-    return rj
 
 
 @nb.njit(cache=True, inline="always")
@@ -303,7 +287,8 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C
     :func:`_fk_pose`): the cosine and sine of every joint angle of every lane first, in one
     vectorised :func:`sincos_lanes` over the (R, LANES) angles XL (into CL, SL), then every
     elementary as one short loop over the lanes, which the compiler vectorises too.
-    P (12, LANES), C and S (LANES,), XL, CL, SL (R, LANES) are scratch; rj from :func:`joint_rotations`."""
+    P (12, LANES), C and S (LANES,), XL, CL, SL (R, LANES) are scratch; rj (R,): the elementaries
+    that are rotations driven by a joint, in chain order."""
     L = LANES
     R = rj.shape[0]
     for i in range(R):
@@ -364,7 +349,7 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C
 @nb.njit(cache=True, inline="always")
 def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
     """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one
-    (cs/sn from :func:`_const_trig`, rj from :func:`joint_rotations`)."""
+    (cs/sn from :func:`_const_trig`, rj as in :func:`_fk_lanes`)."""
     R = rj.shape[0]
     P = np.empty((12, LANES))
     C = np.empty(LANES)
@@ -412,8 +397,8 @@ def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
 @nb.njit(cache=True)
 def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
     """FK of poses k0 .. k1 - 1 of joint angles q (converted and checked by :func:`_user_block`;
-    False, nothing computed, if refused): one compiled copy of the lane code, which the serial
-    and the parallel kernel both call (inlined into each, it doubled their compile time)."""
+    False, nothing computed, if refused): the serial kernel (k0, k1 = 0, N), and one compiled
+    copy of the lane code, which the parallel kernel calls per block."""
     Qb = np.empty((k1 - k0, ci.shape[0]))
     if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
         return False
@@ -421,16 +406,18 @@ def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv
     return True
 
 
-# The serial and parallel kernels are two functions around one body rather than one function
-# compiled twice: Numba's on-disk cache keys a function by its code, not by its options, so two
-# compilations of one function would share (and overwrite) one cache entry.
-# Each takes joint angles q (N, n) and the coupling rows (ci, cv) of :func:`_user_block`, converts
-# and checks them (``check``: 0 nothing, 1 finite, 2 finite and inside ``limits``) block by block
-# as it computes, and returns whether all passed (the caller then reports what did not).
+# The serial kernels are the blocks' functions themselves (:func:`_fk_block`, :func:`_jac_block`,
+# called with the whole range ``0, N``) and the parallel ones loop over blocks of them: one
+# compiled copy of the block code each (a function around it, serial, compiled it once more).
+# Every kernel takes the chain's arrays, the cosines and sines of its free rotations (cs, sn:
+# :func:`_free_trig`) and, for the FK, its joint rotations rj, gathered once per model by the
+# caller (:mod:`kinrel.geometry.kinematics`); then joint angles q (N, n) and the coupling rows
+# (ci, cv) of :func:`_user_block`, which it converts and checks (``check``: 0 nothing, 1 finite,
+# 2 finite and inside ``limits``) block by block as it computes, and returns whether all passed
+# (the caller then reports what did not).
 @nb.njit(cache=True, parallel=True)
-def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
-    cs, sn = _free_trig(kinds, values, joints, True)
-    rj = joint_rotations(kinds, joints)
+def fk_parallel(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+    """FK of joint angles q (N, n) into out (N, 4, 4), blocks of :data:`_BLOCK` poses in parallel."""
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
@@ -441,20 +428,12 @@ def fk_parallel(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, o
 
 
 @nb.njit(cache=True)
-def fk_serial(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
-    cs, sn = _free_trig(kinds, values, joints, True)
-    return _fk_block(0, q.shape[0], kinds, values, joints, cidx, consts, cs, sn, joint_rotations(kinds, joints), q, ci, cv,
-                     limits, check, out)
-
-
-@nb.njit(cache=True)
-def fk_poses(kinds, values, joints, cidx, consts, q, ci, cv, limits, check, out):
-    """:func:`fk_serial` pose by pose, without lane groups: for a few poses, which then do not
+def fk_poses(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+    """FK pose by pose, without lane groups (``rj`` unused): for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
     Qb = np.empty((q.shape[0], ci.shape[0]))
-    if not _user_block(q, 0, q.shape[0], ci, cv, limits, check, Qb):
+    if not _user_block(q, np.int64(0), q.shape[0], ci, cv, limits, check, Qb):  # int64, not a literal 0: _jac_block's signature
         return False
-    cs, sn = _free_trig(kinds, values, joints, True)
     for k in range(q.shape[0]):
         _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, Qb, out)
     return True
@@ -555,7 +534,7 @@ def _jac_user(Jq, coupling):
 def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame,
                Jq, Jp):
     """Both Jacobians of poses k0 .. k1 - 1 of joint angles q (as :func:`_fk_block`), Jq with
-    respect to the user joints; one compiled copy for the serial and the parallel kernel."""
+    respect to the user joints: the serial kernel (0, N), and the parallel kernel's block."""
     Qb = np.empty((k1 - k0, ci.shape[0]))
     if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
         return False
@@ -569,9 +548,8 @@ def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, c
 
 
 @nb.njit(cache=True, parallel=True)
-def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
+def jac_parallel(kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
     """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user joints."""
-    cs, sn = _free_trig(kinds, values, joints, False)
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
@@ -579,11 +557,3 @@ def jac_parallel(kinds, values, joints, params, cidx, consts, q, ci, cv, limits,
         ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
                            limits, check, coupling, tool_frame, Jq, Jp)
     return _all_true(ok)
-
-
-@nb.njit(cache=True)
-def jac_serial(kinds, values, joints, params, cidx, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
-    """Both Jacobians of joint angles q (as :func:`fk_serial`); Jq with respect to the user joints."""
-    cs, sn = _free_trig(kinds, values, joints, False)
-    return _jac_block(0, q.shape[0], kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling,
-                      tool_frame, Jq, Jp)

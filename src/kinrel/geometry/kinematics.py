@@ -48,11 +48,10 @@ from kinrel._core.display import summary
 from kinrel._core.validation import KinrelError, check_choice, check_positive
 from kinrel.geometry.fanuc import fanuc_structure
 from kinrel.geometry.kernels import LANES as _LANES
+from kinrel.geometry.kernels import _fk_block, _free_trig, _jac_block
 from kinrel.geometry.kernels import fk_parallel as _fk_parallel
 from kinrel.geometry.kernels import fk_poses as _fk_poses
-from kinrel.geometry.kernels import fk_serial as _fk_serial
 from kinrel.geometry.kernels import jac_parallel as _jac_parallel
-from kinrel.geometry.kernels import jac_serial as _jac_serial
 from kinrel.geometry.model import Chain, RobotModel
 
 __all__ = [
@@ -75,17 +74,30 @@ __all__ = [
 SERIAL_BELOW = 512
 
 
-def _fk_kernel(n_poses: int) -> Any:
-    """The FK kernel for a batch of ``n_poses``: pose by pose below one lane group, serial lane
-    groups below :data:`SERIAL_BELOW`, parallel above."""
-    if n_poses < _LANES:
-        return _fk_poses
-    return _fk_serial if n_poses < SERIAL_BELOW else _fk_parallel
+def _fk_run(fk_args: tuple, q: np.ndarray, ci: np.ndarray, cv: np.ndarray, limits: np.ndarray, check: int,
+            out: np.ndarray) -> bool:
+    """FK of joint angles q (N, n) into out by the kernel for N: pose by pose below one lane group,
+    serial lane groups below :data:`SERIAL_BELOW`, parallel above; False if ``check`` refused q."""
+    N = q.shape[0]
+    if N < _LANES:
+        return _fk_poses(*fk_args, q, ci, cv, limits, check, out)
+    if N < SERIAL_BELOW:
+        return _fk_block(0, N, *fk_args, q, ci, cv, limits, check, out)
+    return _fk_parallel(*fk_args, q, ci, cv, limits, check, out)
 
 
-def _jac_kernel(n_poses: int) -> Any:
-    """The Jacobian kernel for a batch of ``n_poses`` (serial below :data:`SERIAL_BELOW`)."""
-    return _jac_serial if n_poses < SERIAL_BELOW else _jac_parallel
+def _fk_args(chain: Chain) -> tuple:
+    """The FK kernels' arrays of a chain: (kinds, values, joints, cidx, consts, cs, sn, rj), with the
+    cosines and sines of its free rotations (cs, sn) and its joint rotations rj, gathered once."""
+    cs, sn = _free_trig(chain.kinds, chain.values, chain.joints, True)
+    rj = np.flatnonzero((chain.kinds >= 3) & (chain.kinds < 6) & (chain.joints >= 0)).astype(np.int64)
+    return chain.kinds, chain.values, chain.joints, chain.const_index, chain.consts, cs, sn, rj
+
+
+def _jac_args(chain: Chain) -> tuple:
+    """The Jacobian kernels' arrays of a chain: (kinds, values, joints, params, cidx, consts, cs, sn)."""
+    cs, sn = _free_trig(chain.kinds, chain.values, chain.joints, False)
+    return chain.kinds, chain.values, chain.joints, chain.params, chain.const_index, chain.consts, cs, sn
 
 
 def _coupling_rows(coupling: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -110,7 +122,8 @@ def _coupling_rows(coupling: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
 class _Plan:
     """What the kernels take of a model, gathered once per model (:func:`_plan`).
 
-    ``fk``/``jac``: the arrays of the FK chain and of the full chain (parameter Jacobian);
+    ``fk``/``jac``: the kernels' arrays of the FK chain and of the full chain (parameter Jacobian),
+    :func:`_fk_args` and :func:`_jac_args`;
     ``rows``: the kernels' coupling rows (ci, cv) for user angles, or None when the coupling is
     not one the kernels apply exactly (the caller then multiplies first); ``mech``: the identity
     rows (mechanical angles).
@@ -142,8 +155,7 @@ def _plan(model: RobotModel) -> _Plan:
     ch, full = model.chain(), model._chain_full
     ci, cv, exact = _coupling_rows(np.ascontiguousarray(model.coupling))
     mech = _identity_rows(model.n)
-    plan = _Plan(model.n, len(model.parameter_names), (ch.kinds, ch.values, ch.joints, ch.const_index, ch.consts),
-                 (full.kinds, full.values, full.joints, full.params, full.const_index, full.consts),
+    plan = _Plan(model.n, len(model.parameter_names), _fk_args(ch), _jac_args(full),
                  (ci, cv) if exact else None, mech, np.ascontiguousarray(model.coupling),
                  _read_only(model.limits))
     _PLANS[model] = plan
@@ -188,8 +200,7 @@ def _flat(model: RobotModel, qm: np.ndarray) -> tuple[np.ndarray, tuple[int, ...
 def fk_chain(chain: Chain, qm: np.ndarray) -> np.ndarray:
     """FK of a compiled chain for mechanical joint angles (N, n) (C-contiguous float64) -> (N, 4, 4)."""
     out = np.empty((qm.shape[0], 4, 4))
-    _fk_kernel(qm.shape[0])(chain.kinds, chain.values, chain.joints, chain.const_index, chain.consts, qm,
-                            *_identity_rows(qm.shape[1]), _NO_LIMITS, _UNCHECKED, out)
+    _fk_run(_fk_args(chain), qm, *_identity_rows(qm.shape[1]), _NO_LIMITS, _UNCHECKED, out)
     return out
 
 
@@ -210,7 +221,7 @@ def fk_checked(model: RobotModel, qm: np.ndarray) -> np.ndarray:
     plan = _plan(model)
     flat, batch = _flat(model, qm)
     out = np.empty((flat.shape[0], 4, 4))
-    _fk_kernel(flat.shape[0])(*plan.fk, flat, *plan.mech, _NO_LIMITS, _UNCHECKED, out)
+    _fk_run(plan.fk, flat, *plan.mech, _NO_LIMITS, _UNCHECKED, out)
     return out.reshape(batch + (4, 4))
 
 
@@ -243,7 +254,9 @@ def _jac_run(plan: _Plan, q: np.ndarray, rows: tuple, check: int, tool_frame: bo
     shape; None when the kernel's ``check`` refused them."""
     N = q.shape[0]
     Jq, Jp = np.zeros((N, 6, plan.n)), np.zeros((N, 6, plan.n_params))
-    if not _jac_kernel(N)(*plan.jac, q, *rows, plan.limits, check, plan.coupling, tool_frame, Jq, Jp):
+    args = (*plan.jac, q, *rows, plan.limits, check, plan.coupling, tool_frame, Jq, Jp)
+    # serial below SERIAL_BELOW poses: starting a thread pool costs more than the work
+    if not (_jac_block(0, N, *args) if N < SERIAL_BELOW else _jac_parallel(*args)):
         return None
     return Jq.reshape(batch + (6, plan.n)), Jp.reshape(batch + (6, plan.n_params))
 
