@@ -29,9 +29,9 @@ import math
 import numba as nb
 import numpy as np
 
-from kinrel._numba.rng import normals_lanes
+from kinrel._numba.rng import normals_lanes, normals_lanes_inline
 from kinrel._numba.special import law_quantile, ndtri
-from kinrel.domains.encoding import _nb_margin, contains_lanes, margin_encoded
+from kinrel.domains.encoding import _nb_margin, contains_lanes, contains_lanes_inline, margin_encoded
 from kinrel.geometry.kernels import (
     IDENTITY,
     LANES,
@@ -215,8 +215,7 @@ def _plain_row(r, orow, nonnormal):
     return True
 
 
-@nb.njit(cache=True, inline="always")
-def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
+def _lane_params_py(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
     """E = means + quantile(L Z) over the lanes (same operations as _params_from_z).
 
     A row with a normal law and no off-diagonal term is ``means + ldiag z`` in one pass (the
@@ -313,8 +312,7 @@ def _lane_dh(P, E, W, p0, ctz, stz, pz, vz, px, vx, p1, ctx, stx):
             P[a + 2, l] = x2 * c - y1 * s
 
 
-@nb.njit(cache=True, inline="always")
-def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
+def _lane_pose_py(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
     """P (12, L) = T_nom^-1 T of each lane's perturbed arm (R_dev row-major, dp); as _pose.
 
     Elementaries are applied one at a time over the lanes, except a DH joint ``Rz Tz Tx
@@ -371,6 +369,17 @@ def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
                         Sn[l] = st * cd + ct * sd
             lane_rotate(P, kd, C, Sn)
         t += 1
+
+
+# Each of the two lane kernels above comes twice from one Python function: inlined into
+# block_counts, its one call site on the counting path (no machine code of its own, then again
+# inside it, and no reference counting of its arrays per call), and compiled on its own for the
+# parallel loops below (inlined into a parallel loop's body, which Numba compiles twice, the lane
+# code cost seconds more of their first run).
+_lane_params = nb.njit(cache=True)(_lane_params_py)
+_lane_params_inline = nb.njit(cache=True, inline="always")(_lane_params_py)
+_lane_pose = nb.njit(cache=True)(_lane_pose_py)
+_lane_pose_inline = nb.njit(cache=True, inline="always")(_lane_pose_py)
 
 
 @nb.njit(cache=True, inline="always")
@@ -540,10 +549,10 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
         noc = 0
         for g0 in range(i0, i1, L):
             nl = min(L, i1 - g0)
-            normals_lanes(key, g0, S, Z)
-            _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, W)
-            contains_lanes(dcodes, dparams, P, F)
+            normals_lanes_inline(key, g0, S, Z)
+            _lane_params_inline(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose_inline(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, W)
+            contains_lanes_inline(dcodes, dparams, P, F)
             for l in range(nl):
                 npos += F[0, l]
                 nori += F[1, l]
