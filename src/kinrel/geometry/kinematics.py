@@ -46,12 +46,9 @@ from numpy.typing import ArrayLike
 
 from kinrel._core.display import summary
 from kinrel._core.validation import KinrelError, check_choice, check_positive
+from kinrel.geometry import kernels as _kernels
 from kinrel.geometry.fanuc import fanuc_structure
 from kinrel.geometry.kernels import LANES as _LANES
-from kinrel.geometry.kernels import _fk_block, _free_trig, _jac_block
-from kinrel.geometry.kernels import fk_parallel as _fk_parallel
-from kinrel.geometry.kernels import fk_poses as _fk_poses
-from kinrel.geometry.kernels import jac_parallel as _jac_parallel
 from kinrel.geometry.model import Chain, RobotModel
 
 __all__ = [
@@ -70,6 +67,14 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- kernels
+# Numba dispatchers, called with the plans' argument tuples (typed Any: their signatures are Numba's)
+_fk_poses: Any = _kernels.fk_poses
+_fk_block: Any = _kernels._fk_block
+_fk_parallel: Any = _kernels.fk_parallel
+_jac_block: Any = _kernels._jac_block
+_jac_parallel: Any = _kernels.jac_parallel
+_free_trig: Any = _kernels._free_trig
+
 #: Batches of fewer poses run the serial kernels: starting a thread pool costs more than the work.
 SERIAL_BELOW = 512
 
@@ -221,7 +226,8 @@ def fk_checked(model: RobotModel, qm: np.ndarray) -> np.ndarray:
     plan = _plan(model)
     flat, batch = _flat(model, qm)
     out = np.empty((flat.shape[0], 4, 4))
-    _fk_run(plan.fk, flat, *plan.mech, _NO_LIMITS, _UNCHECKED, out)
+    ci, cv = plan.mech
+    _fk_run(plan.fk, flat, ci, cv, _NO_LIMITS, _UNCHECKED, out)
     return out.reshape(batch + (4, 4))
 
 
