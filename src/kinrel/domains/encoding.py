@@ -15,10 +15,11 @@ inlined reference-counts them on every call). The lane membership comes twice fr
 Python function: :data:`contains_lanes_inline` is inlined into the sampling loop of the
 Monte Carlo counting kernel (as a function of its own it was compiled to machine code on its
 own and then again inside the kernel), :data:`contains_lanes` is compiled on its own, for the
-parallel loops (inlined into a parallel loop's body, which is compiled twice, it cost more). The small helpers of a
-primitive, called several times in it, are ordinary compiled functions, which LLVM inlines
-where they are called: inlining them in Numba's IR typed each copy again and doubled the
-first-run compilation of :func:`contains_lanes` (benchmarks/profile_compile.py).
+parallel loops (inlined into a parallel loop's body, which is compiled twice, it cost more).
+The small helpers of a primitive, called several times in it, are ordinary compiled
+functions, which LLVM inlines where they are called: inlining them in Numba's IR typed each
+copy again and doubled the first-run compilation of :func:`contains_lanes`
+(benchmarks/profile_compile.py).
 
 Two entry families:
 
@@ -422,7 +423,6 @@ def _contains_lanes(codes, params, P, F):
                 F[g, l] = False
     for l in range(L):
         F[2, l] = F[2, l] & F[0, l] & F[1, l]
-
 
 
 #: :func:`_contains_lanes` compiled on its own (the copy the parallel loops call).
