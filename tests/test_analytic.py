@@ -328,3 +328,54 @@ def test_gauss_legendre_rules_are_exact_and_match_numpy():
         np.testing.assert_allclose(w, wr, rtol=1e-13, atol=0)
         for k in range(0, min(2 * n, 40)):
             assert abs(w @ x**k - (2.0 / (k + 1) if k % 2 == 0 else 0.0)) < 1e-13
+
+
+# ----------------------------------------------------------------------------- the chord levels in closed form
+def _chord_from_levels(quads, rows, mu, S, forms):
+    from kinrel.reliability.analytic.engine import build_levels
+
+    L = build_levels(quads, rows, mu, S, forms)
+    c = L["rC"][0]
+    return (L["qlam"][0], L["qlam"][1], L["qd0"][0], L["qd0"][1], L["qt"][0], c[0], c[1],
+            c[2] if L["nv"] == 3 else 0.0, L["rlo"][0], L["rhi"][0])
+
+
+@pytest.mark.parametrize("case", ["correlated", "axial_explained", "axis_tilted"])
+def test_chord_shortcut_matches_the_general_levels(case):
+    # the one-pose cylinder path (chord_args, closed form) against build_levels' sequential
+    # conditioning: the same ten numbers, to rounding
+    from kinrel.reliability.analytic.engine import chord_args, moments
+    from kinrel.reliability.analytic.linearise import linearize
+
+    axis = [0, 1, 1] if case == "axis_tilted" else [0, 0, 1]
+    quads, rows = linearize(Cylinder(MM, 2 * MM, axis))
+    mu = np.array([1e-4, -2e-4, 3e-4, 0, 0, 0])
+    if case == "axial_explained":  # z a combination of x and y: the row has no variance of its own (cz = 0)
+        A = np.zeros((6, 2))
+        A[:2] = [[0.4, 0.1], [0.0, 0.3]]
+        A[2] = [0.2, -0.5]
+        S = (A @ A.T) * MM**2
+    else:
+        S = _rand_cov(5)
+    forms = moments(quads, rows, mu, S)
+    fast = chord_args(quads, rows, S, forms)
+    assert fast is not None
+    ref = _chord_from_levels(quads, rows, mu, S, forms)
+    np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=1e-12)
+    if case == "axial_explained":
+        assert fast[7] == 0.0 and ref[7] == 0.0
+
+
+def test_chord_shortcut_leaves_a_degenerate_disc_to_the_general_path():
+    from kinrel.reliability.analytic.engine import chord_args, moments
+    from kinrel.reliability.analytic.linearise import linearize
+
+    quads, rows = linearize(Cylinder(MM, 2 * MM))
+    S = np.diag([0.4, 0.0, 0.5, 0, 0, 0]) * MM**2  # no y variance: the disc's block is rank 1
+    forms = moments(quads, rows, np.zeros(6), S)
+    assert chord_args(quads, rows, S, forms) is None
+    # and the general path still answers: P(|x| <= r) P(|z| <= h/2), independent normals
+    from scipy.stats import norm
+
+    ref = (2 * norm.cdf(MM / (0.4**0.5 * MM)) - 1) * (2 * norm.cdf(MM / (0.5**0.5 * MM)) - 1)
+    assert probability(Cylinder(MM, 2 * MM), np.zeros(3), S[:3, :3]).reliability == pytest.approx(ref, rel=1e-9)

@@ -31,7 +31,7 @@ from kinrel.reliability.analytic.kernels import (
 from kinrel.reliability.analytic.linearise import Quad, Row
 from kinrel.reliability.analytic.rules import CHORD_SIZES, SEQ_SIZES, gauss_legendre, gl_levels, sphere_levels
 
-__all__ = ["quad_marginal", "row_moments", "moments", "marginals", "engine", "build_levels"]
+__all__ = ["quad_marginal", "row_moments", "moments", "marginals", "engine", "build_levels", "chord_args"]
 
 #: (inside, outside, error) of one constraint alone, keyed by ``id(constraint)``.
 Marginals = dict[int, tuple[float, float, float]]
@@ -45,8 +45,8 @@ QuadParts = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 def quad_parts(q: Quad, mu: np.ndarray, S: np.ndarray) -> QuadParts:
     """The block's ``H = Ah P``, centred mean ``m = Ah (P mu - c)``, covariance ``Sm = H S H^T``
     and the eigen-decomposition ``(lam, V)`` of its symmetric part."""
-    H = q.Ah @ q.P
-    m = q.Ah @ (q.P @ mu - q.c)
+    H = q.H
+    m = H @ mu - q.Ac
     Sm = H @ S @ H.T
     lam, V = np.linalg.eigh(0.5 * (Sm + Sm.T))
     return H, m, Sm, lam, V
@@ -120,24 +120,26 @@ def build_levels(quads: list[Quad], rows: list[Row], mu: np.ndarray, S: np.ndarr
     :func:`moments`, if already computed (the first block conditions on nothing: its
     decomposition is its marginal one).
     """
-    isq, qblk, qlam, qd0, Grows, qt = [], [], [], [], [], []
+    nrow = len(rows)
+    lams, d0s, Gs, qt, ranks, blks = [], [], [], [], [], []
     Cxv = np.zeros((6, 0))
-    ranks = []
     for b, q in enumerate(quads):
-        if b == 0:  # nothing to condition on: K = 0, Sc = Sm - 0 = Sm, bit for bit
+        if b == 0:  # nothing to condition on: K = 0, Sc = Sm, whose eigenvalues are also the marginal ones
             H, m, Sm, lc, V = quad_parts(q, mu, S) if forms is None else forms[id(q)][3]
-            K = np.zeros((H.shape[0], 0))
+            lm = lc
         else:
-            H = q.Ah @ q.P
-            m = q.Ah @ (q.P @ mu - q.c)
+            H = q.H
+            m = H @ mu - q.Ac
             K = H @ Cxv
             Sm = H @ S @ H.T
             Sc = Sm - K @ K.T
             lc, V = np.linalg.eigh(0.5 * (Sc + Sc.T))
-        lm = np.linalg.eigvalsh(Sm)
-        rank_m = int(np.count_nonzero(lm > max(RANK_TOL * max(lm[-1], 0.0), ABS_TOL)))
-        keep = lc > max(1e-10 * max(lm[-1], 0.0), ABS_TOL)  # relative to the marginal scale
-        if int(keep.sum()) < rank_m:
+            lm = np.linalg.eigvalsh(Sm)
+        top = max(lm[-1], 0.0)
+        rank_m = int(np.count_nonzero(lm > max(RANK_TOL * top, ABS_TOL)))
+        keep = lc > max(1e-10 * top, ABS_TOL)  # relative to the marginal scale
+        nk = int(keep.sum())
+        if nk < rank_m:
             raise KinrelError(
                 "domain: quadratic constraints that share Gaussian directions (e.g. two position "
                 "balls, or a ball inside a box) have no analytic form here; use Monte Carlo"
@@ -145,57 +147,86 @@ def build_levels(quads: list[Quad], rows: list[Row], mu: np.ndarray, S: np.ndarr
         Vk, lk = V[:, keep], lc[keep]
         sl = np.sqrt(lk)
         proj = Vk.T @ m
-        q0 = max(float(m @ m - proj @ proj), 0.0)
-        G = (Vk.T @ K) / sl[:, None]
-        for j in range(len(lk)):
-            isq.append(1)
-            qblk.append(b)
-            qlam.append(lk[j])
-            qd0.append(proj[j] / sl[j])
-            Grows.append(G[j].copy())
-        qt.append(1.0 - q0)
-        ranks.append(len(lk))
-        Cxv = np.concatenate([Cxv, (((S @ H.T - Cxv @ K.T) if b else S @ H.T) @ Vk) / sl], axis=1)
+        lams.append(lk)
+        d0s.append(proj / sl)
+        qt.append(1.0 - max(float(m @ m - proj @ proj), 0.0))
+        ranks.append(nk)
+        blks.append(np.full(nk, b, np.int64))
+        SH = S @ H.T
+        if b:
+            Gs.append((Vk.T @ K) / sl[:, None])
+            SH -= Cxv @ K.T
+        Cxv = np.concatenate([Cxv, (SH @ Vk) / sl], axis=1)
     nq_vars = Cxv.shape[1]
-    rC = np.zeros((0, 0))
-    rlo = np.zeros(0)
-    rhi = np.zeros(0)
     rL = 0
-    if rows:
-        Gm = np.stack([r.g for r in rows])
+    if nrow:
+        Gm = np.array([r.g for r in rows])
+        GS = Gm @ S
+        sd = np.sqrt(np.sum(GS * Gm, axis=1))
         my = Gm @ mu
-        sd = np.sqrt(np.einsum("ij,jk,ik->i", Gm, S, Gm))
         K = (Gm @ Cxv) / sd[:, None]
-        Sc = (Gm @ S @ Gm.T) / np.outer(sd, sd) - K @ K.T
+        Sc = (GS @ Gm.T) / np.outer(sd, sd) - K @ K.T
         L = _pivoted_cholesky(0.5 * (Sc + Sc.T))
         rL = L.shape[1]
-        rC = np.concatenate([K, L], axis=1)
         rlo = (np.array([r.lo for r in rows]) - my) / sd
         rhi = (np.array([r.hi for r in rows]) - my) / sd
+    else:
+        rlo = rhi = np.zeros(0)
     nv = nq_vars + rL
     qG = np.zeros((nv, nv))
-    for i, g in enumerate(Grows):
-        if len(g):
-            qG[i, : len(g)] = g
-    isq_a = np.array(isq + [0] * rL, np.int64)
-    qblk_a = np.array(qblk + [0] * rL, np.int64)
-    qlam_a = np.array(qlam + [1.0] * rL, np.float64)
-    qd0_a = np.array(qd0 + [0.0] * rL, np.float64)
-    rlast = np.zeros(len(rows), np.int64)
-    if rows:
-        rC = np.concatenate([rC, np.zeros((len(rows), nv - rC.shape[1]))], axis=1) if rC.shape[1] < nv else rC
-        for r in range(len(rows)):
-            nz = np.nonzero(np.abs(rC[r]) > 1e-11)[0]
-            if len(nz) == 0:
-                raise KinrelError("cov: an interval row has no variance after conditioning (internal)")
-            rlast[r] = nz[-1]
-    else:
-        rC = np.zeros((0, nv))
+    i = ranks[0] if ranks else 0
+    for G in Gs:  # block b's rows: its variables on those of the blocks before it
+        qG[i: i + G.shape[0], : G.shape[1]] = G
+        i += G.shape[0]
+    rC = np.zeros((nrow, nv))
+    rlast = np.zeros(nrow, np.int64)
+    if nrow:
+        rC[:, :nq_vars] = K
+        rC[:, nq_vars:nv] = L
+        nz = np.abs(rC) > 1e-11
+        if not nz.any(axis=1).all():
+            raise KinrelError("cov: an interval row has no variance after conditioning (internal)")
+        rlast[:] = nv - 1 - np.argmax(nz[:, ::-1], axis=1)
+    isq_a = np.zeros(nv, np.int64)
+    isq_a[:nq_vars] = 1
+    qblk_a = np.zeros(nv, np.int64)
+    qlam_a = np.ones(nv)
+    qd0_a = np.zeros(nv)
+    if nq_vars:
+        qblk_a[:nq_vars] = np.concatenate(blks)
+        qlam_a[:nq_vars] = np.concatenate(lams)
+        qd0_a[:nq_vars] = np.concatenate(d0s)
     qt_a = np.array(qt if qt else [1.0])
     return dict(
         nv=nv, isq=isq_a, qblk=qblk_a, qlam=qlam_a, qd0=qd0_a, qG=qG, qt=qt_a,
-        rC=np.ascontiguousarray(rC), rlo=rlo, rhi=rhi, rlast=rlast, ranks=ranks, rL=rL,
+        rC=rC, rlo=rlo, rhi=rhi, rlast=rlast, ranks=ranks, rL=rL,
     )
+
+
+def chord_args(kq: list[Quad], kr: list[Row], S: np.ndarray, forms: Moments) -> tuple[float, ...] | None:
+    """The levels of one rank-2 block and one row (a disc and an interval: the cylinder) in
+    closed form, the arguments of :func:`~.kernels.chord_levels` before its rule and
+    tolerances; None where :func:`build_levels` must decide (a block of another rank, or
+    one whose smallest eigenvalue is near its rank thresholds).
+
+    The same levels as :func:`build_levels` gives them, without its general bookkeeping:
+    the block's whitened variables ``u = Vk^T H x / sqrt(lam)``, the row's standardised
+    ``y = (g . x - m_y) / sd``, its correlations ``c = cov(u, y)`` and the remainder
+    ``cz = sqrt(1 - |c|^2)`` (zero at or below the pivoted Cholesky's tolerance).
+    """
+    q, r = kq[0], kr[0]
+    lk, dl, t, (H, _, _, lam, V) = forms[id(q)]
+    if lk.shape[0] != 2 or lam.shape[0] != 2 or lam[0] <= max(1e-10 * max(lam[-1], 0.0), ABS_TOL):
+        return None
+    my, vy = forms[id(r)]
+    if vy <= 0.0:
+        return None
+    sd = float(np.sqrt(vy))
+    sl = np.sqrt(lam)
+    c = (V.T @ (H @ (S @ r.g))) / (sl * sd)
+    cz2 = 1.0 - float(c @ c)
+    return (float(lam[0]), float(lam[1]), float(dl[0]), float(dl[1]), float(t), float(c[0]), float(c[1]),
+            float(np.sqrt(cz2)) if cz2 > 1e-12 else 0.0, (r.lo - my) / sd, (r.hi - my) / sd)
 
 
 def moments(quads: list[Quad], rows: list[Row], mu: np.ndarray, S: np.ndarray) -> Moments:
@@ -205,7 +236,11 @@ def moments(quads: list[Quad], rows: list[Row], mu: np.ndarray, S: np.ndarray) -
     for q in quads:
         parts = quad_parts(q, mu, S)
         out[id(q)] = (*quad_marginal(q, mu, S, parts), parts)
-    out.update({id(r): row_moments(r, mu, S) for r in rows})
+    if rows:  # every row's g . mu and g S g at once (row_moments, vectorised)
+        Gm = np.array([r.g for r in rows])
+        ms = (Gm @ mu).tolist()
+        vs = np.einsum("ij,ij->i", Gm @ S, Gm).tolist()
+        out.update({id(r): (m, v) for r, m, v in zip(rows, ms, vs)})
     return out
 
 
@@ -285,17 +320,19 @@ def engine(quads: list[Quad], rows: list[Row], mu: np.ndarray, S: np.ndarray, rt
 def _joint(kq: list[Quad], kr: list[Row], mu: np.ndarray, S: np.ndarray, rtol: float, atol: float,
            seed: int, forms: Moments) -> tuple[float, float, float, str]:
     """(inside, outside, err, method) of the intersection of at least two kept constraints."""
-    L = build_levels(kq, kr, mu, S, forms)
-    nv = L["nv"]
-    args = (L["isq"], L["qblk"], L["qlam"], L["qd0"], L["qG"], L["qt"], L["rC"], L["rlo"], L["rhi"], L["rlast"])
-    if len(kq) == 1 and L["ranks"][0] == 2 and len(kr) == 1 and L["rL"] <= 1:
-        c = L["rC"][0]
+    chord = chord_args(kq, kr, S, forms) if len(kq) == 1 and len(kr) == 1 else None
+    if chord is None:
+        L = build_levels(kq, kr, mu, S, forms)
+        nv = L["nv"]
+        if len(kq) == 1 and L["ranks"][0] == 2 and len(kr) == 1 and L["rL"] <= 1:
+            c = L["rC"][0]
+            chord = (L["qlam"][0], L["qlam"][1], L["qd0"][0], L["qd0"][1], L["qt"][0], c[0], c[1],
+                     c[2] if nv == 3 else 0.0, L["rlo"][0], L["rhi"][0])
+    if chord is not None:
         xg, wg, go = gl_levels(CHORD_SIZES)
-        pin, pf, e = chord_levels(
-            L["qlam"][0], L["qlam"][1], L["qd0"][0], L["qd0"][1], L["qt"][0], c[0], c[1],
-            c[2] if nv == 3 else 0.0, L["rlo"][0], L["rhi"][0], xg, wg, go, rtol, atol,
-        )
+        pin, pf, e = chord_levels(*chord, xg, wg, go, rtol, atol)
         return pin, pf, e, "chord-quadrature"
+    args = (L["isq"], L["qblk"], L["qlam"], L["qd0"], L["qG"], L["qt"], L["rC"], L["rlo"], L["rhi"], L["rlast"])
     if nv <= 3 and (not kq or (len(kq) == 1 and L["ranks"][0] == 1)):
         sizes = SEQ_SIZES[nv]
         res = [seq_gl(nv, *args, *gauss_legendre(n)) for n in sizes[:2]]

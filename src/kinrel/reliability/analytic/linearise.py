@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -36,6 +37,16 @@ class Quad:
     c: np.ndarray  # (k,) centre
     Ah: np.ndarray  # (k, k): constraint |Ah (P x - c)|^2 <= 1
     group: str  # "p", "o" or "m"
+
+    @cached_property
+    def H(self) -> np.ndarray:
+        """``Ah P`` (k, 6): the block is ``|H x - Ac|^2 <= 1``."""
+        return self.Ah @ self.P
+
+    @cached_property
+    def Ac(self) -> np.ndarray:
+        """``Ah c`` (k,)."""
+        return self.Ah @ self.c
 
 
 @dataclass(frozen=True, eq=False)
