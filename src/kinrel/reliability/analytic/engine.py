@@ -330,7 +330,7 @@ def _joint(kq: list[Quad], kr: list[Row], mu: np.ndarray, S: np.ndarray, rtol: f
                      c[2] if nv == 3 else 0.0, L["rlo"][0], L["rhi"][0])
     if chord is not None:
         xg, wg, go = gl_levels(CHORD_SIZES)
-        pin, pf, e = chord_levels(*chord, xg, wg, go, rtol, atol)
+        pin, pf, e = chord_levels(*chord, xg, wg, go, rtol, atol)  # type: ignore[call-arg]  # mypy cannot count star-expanded kernel arguments
         return pin, pf, e, "chord-quadrature"
     args = (L["isq"], L["qblk"], L["qlam"], L["qd0"], L["qG"], L["qt"], L["rC"], L["rlo"], L["rhi"], L["rlast"])
     if nv <= 3 and (not kq or (len(kq) == 1 and L["ranks"][0] == 1)):
