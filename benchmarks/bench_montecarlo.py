@@ -33,8 +33,8 @@ import numpy as np
 
 import kinrel.domains as D
 from bench_fk import cpu_best
-from kinrel._numba.rng import ZIG_R, normals_lanes_inline, seed_key
-from kinrel.domains.encoding import contains_lanes_inline
+from kinrel._numba.rng import ZIG_R, normals_lanes, seed_key
+from kinrel.domains.encoding import contains_lanes
 from kinrel.geometry.robots import get_robot
 from kinrel.geometry.rotations import matrix_to_rotvec
 from kinrel.reliability import Problem, estimate
@@ -114,19 +114,19 @@ def _stages(stage, n, key, kinds, vals, c0, s0, pmap, cidx, consts, means, codes
     S, Z, E, P, W, F = KL.lane_scratch(means.shape[0])
     XL = np.empty((7, L))
     G = np.empty(L, dtype=np.bool_)
-    normals_lanes_inline(key, 0, S, Z)
-    KL._lane_params_inline(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-    KL._lane_pose_inline(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
+    normals_lanes(key, 0, S, Z)
+    KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+    KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
     acc = 0
     for g0 in range(0, n, L):
         if stage & 1:
-            normals_lanes_inline(key, g0, S, Z)
+            normals_lanes(key, g0, S, Z)
         if stage & 2:
-            KL._lane_params_inline(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            KL._lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
         if stage & 4:
-            KL._lane_pose_inline(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
+            KL._lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W)
         if stage & 8:
-            contains_lanes_inline(dcodes, dparams, P, F)
+            contains_lanes(dcodes, dparams, P, F)
             for l in range(L):
                 acc += F[2, l]
         if stage & 16:

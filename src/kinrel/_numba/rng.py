@@ -8,8 +8,7 @@
   (as the mantissa of a double in [2, 4), minus 3: integer operations and a bit cast, which
   vectorise on any x86-64, where an int64-to-double conversion has no vector instruction
   before AVX-512);
-  :func:`normals_lanes` draws the same sequence for many samples at once (vectorised;
-  :func:`normals_lanes_inline` the same, inlined into a caller).
+  :func:`normals_lanes` draws the same sequence for many samples at once (vectorised).
 * :func:`seed_key` — the 64-bit stream key of a user's seed.
 """
 from __future__ import annotations
@@ -170,7 +169,8 @@ def std_normal(state, zx, zr):
     return _zig_slow(state, u, i)
 
 
-def _normals_lanes(key, i0, S, Z):
+@nb.njit(cache=True)
+def normals_lanes(key, i0, S, Z):
     """Z[j, l] = normal j of sample i0 + l on its counter stream: the std_normal sequence of
     stream_state(key, i0 + l), for the Z.shape[1] lanes at once (S: (lanes,) uint64 scratch).
 
@@ -214,13 +214,6 @@ def _normals_lanes(key, i0, S, Z):
                 S[l] = st
                 Z[j, l] = z
 
-
-#: :func:`_normals_lanes` compiled on its own: the copy that the parallel loops call (inlined into
-#: a parallel loop's body, which Numba compiles twice, it cost seconds more of its first run).
-normals_lanes = nb.njit(cache=True)(_normals_lanes)
-#: The same, inlined into its caller (the Monte Carlo counting kernel: no machine code of its own,
-#: then again inside the kernel, and no reference counting of its arrays per call).
-normals_lanes_inline = nb.njit(cache=True, inline="always")(_normals_lanes)
 
 
 @nb.njit(cache=True, parallel=True)

@@ -11,11 +11,10 @@ domain is the minimum over primitives (products and intersections are flattened)
 Everything here is allocation-free: scalars and tuples only, no arrays are created per
 call. The per-sample margin (:func:`_nb_margin`, :func:`_nb_primitive_margin6`) is inlined
 into its callers by Numba (a Numba call that passes arrays to a function that is not
-inlined reference-counts them on every call). The lane membership comes twice from one
-Python function: :data:`contains_lanes_inline` is inlined into the sampling loop of the
-Monte Carlo counting kernel (as a function of its own it was compiled to machine code on its
-own and then again inside the kernel), :data:`contains_lanes` is compiled on its own, for the
-parallel loops (inlined into a parallel loop's body, which is compiled twice, it cost more).
+inlined reference-counts them on every call). The lane membership :func:`contains_lanes`
+is an ordinary compiled function, called once per lane group (its reference counting is
+shared by the group's samples): inlined in Numba's IR into the Monte Carlo counting kernel, its
+IR was copied and typed again there, seconds of every first run for a few per cent of speed.
 The small helpers of a primitive, called several times in it, are ordinary compiled
 functions, which LLVM inlines where they are called: inlining them in Numba's IR typed each
 copy again and doubled the first-run compilation of :func:`contains_lanes`
@@ -34,7 +33,7 @@ Two entry families:
   membership kept apart.
 
 The unrolled per-primitive formulas of :func:`_nb_primitive_margin6` and
-:func:`_contains_lanes` are the NumPy margins of :mod:`kinrel.domains.position`,
+:func:`contains_lanes` are the NumPy margins of :mod:`kinrel.domains.position`,
 :mod:`~kinrel.domains.orientation` and :mod:`~kinrel.domains.pose` written out on scalars
 (the tests compare them on every primitive).
 """
@@ -293,7 +292,8 @@ def _nb_sincos_limit(d):
     return np.sin(d), np.cos(d)
 
 
-def _contains_lanes(codes, params, P, F):
+@numba.njit(cache=True)
+def contains_lanes(codes, params, P, F):
     """Membership of pose lanes (see the section notes), by constraint group.
 
     Parameters
@@ -424,8 +424,3 @@ def _contains_lanes(codes, params, P, F):
     for l in range(L):
         F[2, l] = F[2, l] & F[0, l] & F[1, l]
 
-
-#: :func:`_contains_lanes` compiled on its own (the copy the parallel loops call).
-contains_lanes = numba.njit(cache=True)(_contains_lanes)
-#: The same, inlined into its caller (the Monte Carlo counting kernel).
-contains_lanes_inline = numba.njit(cache=True, inline="always")(_contains_lanes)

@@ -29,9 +29,9 @@ import math
 import numba as nb
 import numpy as np
 
-from kinrel._numba.rng import normals_lanes, normals_lanes_inline
+from kinrel._numba.rng import normals_lanes
 from kinrel._numba.special import law_quantile, ndtri
-from kinrel.domains.encoding import _nb_margin, contains_lanes, contains_lanes_inline, margin_encoded
+from kinrel.domains.encoding import _nb_margin, contains_lanes, margin_encoded
 from kinrel.geometry.kernels import (
     IDENTITY,
     LANES,
@@ -215,7 +215,8 @@ def _plain_row(r, orow, nonnormal):
     return True
 
 
-def _lane_params_py(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
+@nb.njit(cache=True)
+def _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal):
     """E = means + quantile(L Z) over the lanes (same operations as _params_from_z).
 
     A row with a normal law and no off-diagonal term is ``means + ldiag z`` in one pass (the
@@ -312,7 +313,8 @@ def _lane_dh(P, E, W, p0, ctz, stz, pz, vz, px, vx, p1, ctx, stx):
             P[a + 2, l] = x2 * c - y1 * s
 
 
-def _lane_pose_py(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
+@nb.njit(cache=True)
+def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
     """P (12, L) = T_nom^-1 T of each lane's perturbed arm (R_dev row-major, dp); as _pose.
 
     Elementaries are applied one at a time over the lanes, except a DH joint ``Rz Tz Tx
@@ -370,16 +372,6 @@ def _lane_pose_py(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
             lane_rotate(P, kd, C, Sn)
         t += 1
 
-
-# Each of the two lane kernels above comes twice from one Python function: inlined into
-# block_counts, its one call site on the counting path (no machine code of its own, then again
-# inside it, and no reference counting of its arrays per call), and compiled on its own for the
-# parallel loops below (inlined into a parallel loop's body, which Numba compiles twice, the lane
-# code cost seconds more of their first run).
-_lane_params = nb.njit(cache=True)(_lane_params_py)
-_lane_params_inline = nb.njit(cache=True, inline="always")(_lane_params_py)
-_lane_pose = nb.njit(cache=True)(_lane_pose_py)
-_lane_pose_inline = nb.njit(cache=True, inline="always")(_lane_pose_py)
 
 
 @nb.njit(cache=True, inline="always")
@@ -483,7 +475,7 @@ def _lane_linear_margins(J, E, XL, x, M, qM, qo, qptr, rG, rlo, rhi):
         M[l] = _linear_margin(x, qM, qo, qptr, rG, rlo, rhi)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
     """G[l] = first-order pose J e of lane l inside the first-order domain (see linear_domain)."""
     L = E.shape[1]
@@ -519,12 +511,12 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
     with that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells).
 
     Serial and without the GIL (``count_cells`` runs disjoint task ranges on threads,
-    :func:`kinrel._numba.threads.run_ranges`), and one compiled function with the lane
-    kernels inlined in it (normals, parameters, chain, membership, first-order membership: each
-    has this one call site here): a parallel loop, or a function level of their own, would
-    optimise and emit their machine code once more (seconds of every first run), and a call that
-    passes arrays costs their reference counting per lane group. A task's counts depend only on
-    its row."""
+    :func:`kinrel._numba.threads.run_ranges`): a parallel loop would compile its body twice. The
+    lane kernels (normals, parameters, chain, membership, first-order membership) are ordinary
+    calls, one each per lane group: inlined here in Numba's IR, their IR was deep-copied and
+    typed again, about 3 s of every first run (benchmarks/profile_compile.py) for a few per cent
+    of speed (their arrays' reference counting, per group of LANES samples). A task's counts
+    depend only on its row."""
     k = means.shape[0]
     L = LANES
     for t in range(t0, t1):
@@ -549,10 +541,10 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
         noc = 0
         for g0 in range(i0, i1, L):
             nl = min(L, i1 - g0)
-            normals_lanes_inline(key, g0, S, Z)
-            _lane_params_inline(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
-            _lane_pose_inline(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, W)
-            contains_lanes_inline(dcodes, dparams, P, F)
+            normals_lanes(key, g0, S, Z)
+            _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
+            _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, W)
+            contains_lanes(dcodes, dparams, P, F)
             for l in range(nl):
                 npos += F[0, l]
                 nori += F[1, l]
