@@ -84,6 +84,23 @@ def test_robot_keep_out_from_the_dh_table():
     assert "robot column r = 150 mm" in k.describe()
 
 
+def test_robot_keep_out_of_a_general_frame_robot():
+    # URDF-style frames, a tilted first origin and a base off the World origin: the frame after
+    # J1 at zero is base @ origin_1 (the joint's motion is the identity there)
+    from kinrel.geometry.model import RobotModel
+    from kinrel.geometry.rotations import make_transform, rotx
+
+    base = make_transform(None, [0.3, -0.2, 0.05])
+    o1 = make_transform(rotx(0.3), [0.07, 0.02, 0.33])
+    origins = np.array([o1, make_transform(None, [0.0, 0.0, 0.4])])
+    m = RobotModel("two_frames", "frame", origins=origins, axes=np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]), base=base)
+    k = robot_keep_out(m)
+    shoulder = (base @ o1)[:3, 3]
+    assert k.column_radius == pytest.approx(np.hypot(0.07, 0.02) + 0.1)
+    assert k.column_top == pytest.approx(shoulder[2] + 0.1)
+    assert k.column_axis == pytest.approx((0.3, -0.2, 0.05))
+
+
 def test_collisions_of_the_arm():
     model = load_study(DEMO).model
     q_ok = np.radians([0, 25, 0, 0, -90, 0])  # "medium": tool 0.66 m out, above the floor

@@ -35,6 +35,7 @@ import numpy as np
 from kinrel._core.validation import KinrelError, as_float_array
 from kinrel.geometry.kinematics import fk
 from kinrel.geometry.model import RobotModel
+from kinrel.geometry.structure import screw_chain
 
 __all__ = ["KeepOutBox", "KeepOut", "robot_keep_out", "arm_points"]
 
@@ -184,7 +185,8 @@ def _truncated(model: RobotModel, k: int) -> RobotModel:
     kw = dict(name=f"{model.name}[:{k}]", convention=model.convention, base=model.base)
     if model.convention == "frame":
         kw.update(origins=model.origins[:k], axes=model.axes[:k], joint_types=tuple(model.joint_types)[:k],
-                  joint_names=tuple(model.joint_names)[:k], limits=model.limits[:k])
+                  joint_names=None if model.joint_names is None else tuple(model.joint_names)[:k],
+                  limits=model.limits[:k])
     else:
         kw.update(a=model.a[:k], d=model.d[:k], alpha=model.alpha[:k], offset=model.offset[:k],
                   beta=None if model.beta is None else model.beta[:k])
@@ -247,7 +249,8 @@ def robot_keep_out(model: RobotModel, *, column: bool = True, column_radius: flo
     if column and not np.allclose(base[:3, 2], [0.0, 0.0, 1.0], atol=1e-9):
         raise KinrelError("keep_out: the robot column needs a base whose z axis is World z (an upright robot); "
                           "set map.keep_out.robot = false and give boxes instead")
-    shoulder = fk(_truncated(model, 1), np.zeros((1, 1)), limits="ignore")[0, :3, 3]
+    # the frame after J1 at zero: NumPy (screw_chain), not the compiled FK (a second of a first run)
+    shoulder = screw_chain(_truncated(model, 1)).home[:3, 3]
     r = top = 0.0
     if column:
         r = float(np.hypot(*(shoulder[:2] - o[:2]))) + COLUMN_MARGIN if column_radius is None else float(column_radius)

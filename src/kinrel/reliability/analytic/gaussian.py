@@ -26,7 +26,7 @@ import kinrel.domains as dom
 from kinrel._core.display import estimate, field_item, summary
 from kinrel._core.validation import KinrelError, as_float_array, check_positive
 from kinrel.reliability.analytic.engine import Joint, Moments, engine, marginals, moments
-from kinrel.reliability.analytic.kernels import batch_kernel, embed_one, quad_h2
+from kinrel.reliability.analytic.kernels import batch_kernel, quad_h2
 from kinrel.reliability.analytic.linearise import Quad, Row, linearize
 from kinrel.reliability.analytic.rules import CHORD_SIZES, gl_levels, sphere_levels
 
@@ -69,8 +69,9 @@ def _embed_moments(mean: ArrayLike, cov: ArrayLike, batch: bool) -> tuple[np.nda
 
 def _embed_one(mean: ArrayLike, cov: ArrayLike) -> tuple[np.ndarray, np.ndarray] | None:
     """The one-pose case of :func:`_embed_moments` (finite, symmetric, PSD moments of size 2,
-    3 or 6; the same arrays) with the checks in one compiled call; None for anything it
-    does not accept, which the general code then reports."""
+    3 or 6; the same arrays) in a few whole-array operations; None for anything it does not
+    accept, which the general code then reports. (Plain NumPy: a compiled check cost half a
+    second of every first run for microseconds per call.)"""
     try:
         m = np.asarray(mean, dtype=np.float64)
         S = np.asarray(cov, dtype=np.float64)
@@ -79,10 +80,14 @@ def _embed_one(mean: ArrayLike, cov: ArrayLike) -> tuple[np.ndarray, np.ndarray]
     k = m.shape[0] if m.ndim == 1 else 0
     if k not in (2, 3, 6) or S.shape != (k, k):
         return None
+    A = np.abs(S)
+    scale = A.max()
+    if not (np.isfinite(scale) and np.isfinite(m).all()) or np.abs(S - S.T).max() > 1e-9 * max(scale, 1e-300):
+        return None  # (a NaN entry makes the maximum NaN)
     m6 = np.zeros(6)
     S6 = np.zeros((6, 6))
-    if not embed_one(m, np.ascontiguousarray(S), m6, S6):
-        return None
+    m6[:k] = m
+    S6[:k, :k] = 0.5 * (S + S.T)
     ev = np.linalg.eigvalsh(S6[:k, :k])
     if ev[0] < -1e-9 * max(ev[-1], 1e-300):
         return None

@@ -60,33 +60,6 @@ def pout(a, b):
 
 
 
-# ----------------------------------------------------------------------------- one pose's moments
-@numba.njit(cache=True)
-def embed_one(m, S, m6, S6):
-    """m6[:k] = m and S6[:k, :k] = (S + S^T) / 2 for the mean (k,) and covariance (k, k) of
-    one pose (m6, S6 zero (6,), (6, 6)); False if an entry is not finite or S is not
-    symmetric to 1e-9 of its largest entry (the checks of ``probability``, entry by entry)."""
-    k = m.shape[0]
-    for i in range(k):
-        if not np.isfinite(m[i]):
-            return False
-    scale = 0.0
-    asym = 0.0
-    for i in range(k):
-        for j in range(k):
-            if not np.isfinite(S[i, j]):
-                return False
-            scale = max(scale, abs(S[i, j]))
-            asym = max(asym, abs(S[i, j] - S[j, i]))
-    if asym > 1e-9 * max(scale, 1e-300):
-        return False
-    for i in range(k):
-        m6[i] = m[i]
-        for j in range(k):
-            S6[i, j] = 0.5 * (S[i, j] + S[j, i])
-    return True
-
-
 # ----------------------------------------------------------------------------- Mahalanobis distance
 @numba.njit(cache=True, inline="always")
 def _h2_g(lam, d2, mu, two):
