@@ -112,6 +112,29 @@ def test_numba_membership_paths_agree_with_contains(d):
         np.testing.assert_array_equal(F[g][ok], want[ok])
 
 
+def test_membership_compiled_for_the_domain_types_only_is_the_same():
+    """contains_lanes_of with present_kinds (the other types None: their code dropped at
+    compile time) gives contains_lanes' lanes; a type given None counts as outside."""
+    from kinrel.domains.encoding import LANE_KINDS, contains_lanes_of, present_kinds
+
+    x = np.concatenate([_points(), _hard_points()])
+    P = np.concatenate([rotvec_to_matrix(x[:, 3:]).reshape(-1, 9), x[:, :3]], axis=1).T.copy()
+    for d in (Product(Cylinder(1e-3, 2e-3), AngleBox(np.radians([3, 3, 3]))),
+              Product(Intersection(Box([1e-3, 2e-3, 1e-3]), Sphere(1.5e-3)), Cone(np.radians(4)))):
+        codes, params = d.encode()
+        kinds = present_kinds(codes)
+        assert sum(k is not None for k in kinds) == len({int(codes[1 + 2 * i]) for i in range(int(codes[0]))})
+        assert len(kinds) == len(LANE_KINDS)
+        F = np.zeros((3, x.shape[0]), dtype=bool)
+        contains_lanes(codes, params, P, F)
+        F2 = np.ones_like(F)
+        contains_lanes_of(codes, params, P, F2, *kinds)
+        np.testing.assert_array_equal(F2, F)
+        assert 0 < F[2].sum() < x.shape[0]
+    contains_lanes_of(codes, params, P, F2, *([None] * len(LANE_KINDS)))
+    assert not F2[2].any()
+
+
 @pytest.mark.parametrize("d", _all_domains(), ids=lambda d: type(d).__name__)
 def test_dict_round_trip(d):
     d2 = from_dict(d.to_dict())

@@ -11,6 +11,7 @@ import pytest
 
 from kinrel._numba import threads as T
 from kinrel._numba.rng import seed_key
+from kinrel.domains.encoding import ANGLEBOX_DEV, CYLINDER
 from kinrel.reliability import montecarlo as K
 from kinrel.reliability.montecarlo.kernels import BLOCK, block_counts
 from test_montecarlo import _fanuc_problem
@@ -57,7 +58,9 @@ def test_counts_on_threads_equal_one_range(monkeypatch):
 
 def test_normal_laws_kernel_equals_the_general_one():
     """count_cells passes no non-normal rows (None) when every law is normal, so the law
-    quantiles are not compiled; the general kernel (an empty list of rows) counts the same."""
+    quantiles are not compiled, and None for the primitive types the domain lacks, so their
+    membership is not compiled; the general kernel (an empty list of rows, every type) counts
+    the same."""
     p = _fanuc_problem("medium")
     cp = K.compile_errors(p)
     assert cp.fixed.nonnormal.size == 0
@@ -66,5 +69,13 @@ def test_normal_laws_kernel_equals_the_general_one():
     blocks = np.array([[0, s * BLOCK, BLOCK] for s in range(3)], dtype=np.int64)
     out = np.zeros((3, 8), dtype=np.int64)
     block_counts(0, 3, np.array([key], dtype=np.uint64), *(np.ascontiguousarray(blocks[:, j]) for j in range(3)),
-                 True, *cp.batch.args(), out)
+                 True, *cp.batch.count_args(specialise=False), out)
     assert np.array_equal(out, ref)
+    # the specialised signature was compiled: the insertion domain has a cylinder and a
+    # deviation angle box only, so the seven other types are None
+    from kinrel.domains.encoding import LANE_KINDS, present_kinds
+
+    kinds = present_kinds(cp.fixed.dcodes)
+    assert [k is None for k in kinds] == [t not in (CYLINDER, ANGLEBOX_DEV) for t in LANE_KINDS]
+    sigs = [tuple(map(str, sig)) for sig in block_counts.signatures]
+    assert any(sig.count("none") == 8 for sig in sigs), sigs  # nonnormal and seven types

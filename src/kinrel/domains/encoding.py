@@ -30,7 +30,9 @@ Two entry families:
   ``dp``), tested primitive by primitive over all lanes with branch-free arithmetic on
   ``R_dev`` itself (no rotation log / exponential; ``|atan2(y, x)| <= d`` is tested as
   ``x sin d - |y| cos d >= 0``), with the position / orientation / whole-domain
-  membership kept apart.
+  membership kept apart; :func:`contains_lanes_of` is the same with one argument per
+  primitive type, None to compile without it (the Monte Carlo counting kernel passes
+  :func:`present_kinds` of its domain).
 
 The unrolled per-primitive formulas of :func:`_nb_primitive_margin6` and
 :func:`contains_lanes` are the NumPy margins of :mod:`kinrel.domains.position`,
@@ -46,6 +48,9 @@ __all__ = [
     "margin_encoded",
     "contains_encoded",
     "contains_lanes",
+    "contains_lanes_of",
+    "present_kinds",
+    "LANE_KINDS",
     "SPHERE",
     "ELLIPSOID",
     "CYLINDER",
@@ -59,6 +64,8 @@ __all__ = [
 
 # primitive type codes of the flat encoding (position ones first: the code order is used)
 SPHERE, ELLIPSOID, CYLINDER, BOX, ANGLEBOX_DEV, ANGLEBOX_ABS, CONE, GEODESIC, COUPLED = range(1, 10)
+#: The primitive types in the order of :func:`contains_lanes_of`'s type arguments.
+LANE_KINDS = (SPHERE, ELLIPSOID, CYLINDER, BOX, ANGLEBOX_DEV, ANGLEBOX_ABS, CONE, GEODESIC, COUPLED)
 # constraint groups of the lane membership (rows of contains_lanes' F)
 _POS_GROUP, _ORI_GROUP, _POSE_GROUP = 0, 1, 2
 
@@ -292,20 +299,23 @@ def _nb_sincos_limit(d):
     return np.sin(d), np.cos(d)
 
 
-@numba.njit(cache=True)
-def contains_lanes(codes, params, P, F):
-    """Membership of pose lanes (see the section notes), by constraint group.
+def present_kinds(codes: np.ndarray) -> tuple[int | None, ...]:
+    """The primitive-type arguments of :func:`contains_lanes_of` for an encoded domain: one per
+    type in :data:`LANE_KINDS`, 1 where the domain has a primitive of that type, None where not.
 
-    Parameters
-    ----------
-    codes, params : the domain's encoding.
-    P : float64 (12, L)
-        Rows 0-8 ``R_dev`` (row-major), rows 9-11 ``dp``, one lane per column.
-    F : bool (3, L), output
-        ``F[0]`` inside every position primitive, ``F[1]`` inside every orientation
-        primitive, ``F[2]`` inside the whole domain (coupled primitives count only here).
-        A group without primitives is all True.
-    """
+    Numba drops the code of a branch that tests an argument typed None, so the Monte Carlo
+    counting kernel compiles the membership of the types it meets only (the insertion domain's
+    cylinder and angle box: about 2 s less of a first run than every type's)."""
+    n = int(codes[0])
+    have = {int(codes[1 + 2 * i]) for i in range(n)}
+    return tuple(1 if k in have else None for k in LANE_KINDS)
+
+
+@numba.njit(cache=True)
+def contains_lanes_of(codes, params, P, F, ksph, kell, kcyl, kbox, kabd, kaba, kcone, kgeo, kcpl):
+    """:func:`contains_lanes` with one argument per primitive type (the order of
+    :data:`LANE_KINDS`): None compiles without that type's membership (a primitive of it
+    would then be outside, never met: :func:`present_kinds` gives the arguments)."""
     L = P.shape[1]
     for g in range(3):
         for l in range(L):
@@ -316,7 +326,7 @@ def contains_lanes(codes, params, P, F):
         o = codes[2 + 2 * i]
         p = params
         g = _nb_group(t)
-        if t == CYLINDER:
+        if t == CYLINDER and kcyl is not None:
             rr = p[o] * p[o]
             lo = p[o + 1]
             hi = p[o + 2]
@@ -333,7 +343,7 @@ def contains_lanes(codes, params, P, F):
                 u2 = v0 * f0 + v1 * f1 + v2 * f2
                 ok = (u1 * u1 + u2 * u2 <= rr) & (ax >= lo) & (ax <= hi)
                 F[g, l] = F[g, l] & ok
-        elif t == SPHERE:
+        elif t == SPHERE and ksph is not None:
             rr = p[o] * p[o]
             c0, c1, c2 = p[o + 1], p[o + 2], p[o + 3]
             for l in range(L):
@@ -341,7 +351,7 @@ def contains_lanes(codes, params, P, F):
                 d1 = P[10, l] - c1
                 d2 = P[11, l] - c2
                 F[g, l] = F[g, l] & (d0 * d0 + d1 * d1 + d2 * d2 <= rr)
-        elif t == ELLIPSOID:
+        elif t == ELLIPSOID and kell is not None:
             c0, c1, c2 = p[o + 12], p[o + 13], p[o + 14]
             for l in range(L):
                 d0 = P[9, l] - c0
@@ -351,7 +361,7 @@ def contains_lanes(codes, params, P, F):
                 y1 = (d0 * p[o + 4] + d1 * p[o + 7] + d2 * p[o + 10]) / p[o + 1]
                 y2 = (d0 * p[o + 5] + d1 * p[o + 8] + d2 * p[o + 11]) / p[o + 2]
                 F[g, l] = F[g, l] & (y0 * y0 + y1 * y1 + y2 * y2 <= 1.0)
-        elif t == BOX:
+        elif t == BOX and kbox is not None:
             c0, c1, c2 = p[o + 15], p[o + 16], p[o + 17]
             for l in range(L):
                 d0 = P[9, l] - c0
@@ -362,7 +372,7 @@ def contains_lanes(codes, params, P, F):
                     y = d0 * p[o + 6 + j] + d1 * p[o + 9 + j] + d2 * p[o + 12 + j]
                     ok = ok & (y >= p[o + j]) & (y <= p[o + 3 + j])
                 F[g, l] = F[g, l] & ok
-        elif t == ANGLEBOX_DEV:
+        elif t == ANGLEBOX_DEV and kabd is not None:
             if p[o + 3] == 0.0:
                 sw, cw = _nb_sincos_limit(p[o])
                 sr, cr = _nb_sincos_limit(p[o + 2])
@@ -385,7 +395,7 @@ def contains_lanes(codes, params, P, F):
                 s = min(1.0, max(-1.0, r20))
                 ok = (xw * sw - abs(yw) * cw >= 0.0) & (h * sp - abs(s) * cp >= 0.0) & (xr * sr - abs(yr) * cr >= 0.0)
                 F[g, l] = F[g, l] & ok
-        elif t == CONE:
+        elif t == CONE and kcone is not None:
             st, ct = _nb_sincos_limit(p[o])
             a0, a1, a2 = p[o + 1], p[o + 2], p[o + 3]
             for l in range(L):
@@ -397,7 +407,7 @@ def contains_lanes(codes, params, P, F):
                 q2 = a0 * b1 - a1 * b0
                 y = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
                 F[g, l] = F[g, l] & ((a0 * b0 + a1 * b1 + a2 * b2) * st - y * ct >= 0.0)
-        elif t == GEODESIC:
+        elif t == GEODESIC and kgeo is not None:
             st, ct = _nb_sincos_limit(p[o])
             for l in range(L):
                 v0 = 0.5 * (P[7, l] - P[5, l])
@@ -406,12 +416,12 @@ def contains_lanes(codes, params, P, F):
                 y = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
                 c = 0.5 * (P[0, l] + P[4, l] + P[8, l] - 1.0)
                 F[g, l] = F[g, l] & (c * st - y * ct >= 0.0)
-        elif t == ANGLEBOX_ABS:
+        elif t == ANGLEBOX_ABS and kaba is not None:
             for l in range(L):
                 m = _nb_anglebox_R(t, p, o, P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l],
                                    P[6, l], P[7, l], P[8, l])
                 F[g, l] = F[g, l] & (m >= 0.0)
-        elif t == COUPLED:
+        elif t == COUPLED and kcpl is not None:
             for l in range(L):
                 ax, rad = _nb_axial_radial(P[9, l], P[10, l], P[11, l], p, o + 4)
                 tilt = _nb_tilt_R(P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l], P[6, l], P[7, l], P[8, l],
@@ -424,3 +434,23 @@ def contains_lanes(codes, params, P, F):
     for l in range(L):
         F[2, l] = F[2, l] & F[0, l] & F[1, l]
 
+
+
+
+@numba.njit(cache=True)
+def contains_lanes(codes, params, P, F):
+    """Membership of pose lanes (see the section notes), by constraint group.
+
+    Parameters
+    ----------
+    codes, params : the domain's encoding.
+    P : float64 (12, L)
+        Rows 0-8 ``R_dev`` (row-major), rows 9-11 ``dp``, one lane per column.
+    F : bool (3, L), output
+        ``F[0]`` inside every position primitive, ``F[1]`` inside every orientation
+        primitive, ``F[2]`` inside the whole domain (coupled primitives count only here).
+        A group without primitives is all True.
+
+    Every primitive type compiled in (:func:`contains_lanes_of` for only some).
+    """
+    contains_lanes_of(codes, params, P, F, 1, 1, 1, 1, 1, 1, 1, 1, 1)

@@ -30,6 +30,7 @@ from scipy.special import ndtr as sndtr
 from kinrel._core.validation import KinrelError
 from kinrel._numba.special import GENNORM, MIXTURE, NORMAL, TRUNCNORM, UNIFORM
 from kinrel.domains import Domain
+from kinrel.domains.encoding import LANE_KINDS, present_kinds
 from kinrel.geometry.kinematics import fk, parameter_jacobian
 from kinrel.geometry.model import CONST, RX, RY, RZ
 from kinrel.geometry.rotations import invert_transform
@@ -134,16 +135,22 @@ class BatchChain:
         return (self.kinds, self.vals, self.c0, self.s0, self.pmap, self.cidx, self.consts, *f.laws(),
                 f.dcodes, f.dparams, self.J, *f.lin)
 
-    def count_args(self) -> tuple[np.ndarray | None, ...]:
-        """:meth:`args` for the counting kernel: ``nonnormal`` is None when every law is normal.
+    def count_args(self, *, specialise: bool = True) -> tuple[np.ndarray | int | None, ...]:
+        """:meth:`args` for the counting kernel, with the domain's primitive-type arguments
+        (:func:`~kinrel.domains.encoding.present_kinds`) after ``dparams``.
 
-        The kernel then compiles without the law quantiles (Numba drops the branch that
-        tests for None): a first run of a normal error model does not compile them."""
-        a: tuple[np.ndarray | None, ...] = self.args()
-        if self.fixed.nonnormal.size:
-            return a
+        With ``specialise``, ``nonnormal`` is None when every law is normal and a type the
+        domain lacks is None: the kernel then compiles without the law quantiles and without
+        that type's membership (Numba drops a branch that tests an argument typed None), so a
+        first run compiles only what its problem uses. ``specialise=False``: the general
+        kernel (every law and type compiled in; the same counts)."""
+        a: tuple[np.ndarray | int | None, ...] = self.args()
         i = 7 + len(self.fixed.laws()) - 1  # the chain's 7 arrays, then the laws, nonnormal last
-        return a[:i] + (None,) + a[i + 1:]
+        kinds = present_kinds(self.fixed.dcodes) if specialise else (1,) * len(LANE_KINDS)
+        if specialise and not self.fixed.nonnormal.size:
+            a = a[:i] + (None,) + a[i + 1:]
+        j = i + 3  # nonnormal, dcodes, dparams
+        return a[:j] + kinds + a[j:]
 
     def cell(self, c: int) -> "Compiled":
         """Cell ``c`` as a :class:`Compiled` (views of this batch's arrays, nothing copied)."""

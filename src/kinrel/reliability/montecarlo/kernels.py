@@ -31,7 +31,7 @@ import numpy as np
 
 from kinrel._numba.rng import normals_lanes
 from kinrel._numba.special import law_quantile, ndtri
-from kinrel.domains.encoding import _nb_margin, contains_lanes, margin_encoded
+from kinrel.domains.encoding import _nb_margin, contains_lanes, contains_lanes_of, margin_encoded
 from kinrel.geometry.kernels import (
     IDENTITY,
     LANES,
@@ -504,11 +504,14 @@ def _lane_linear_inside(J, E, XL, G, qM, qo, qptr, rG, rlo, rhi):
 
 @nb.njit(cache=True, nogil=True)
 def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
-                 means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi,
-                 out):
+                 means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams,
+                 ksph, kell, kcyl, kbox, kabd, kaba, kcone, kgeo, kcpl, J, qM, qo, qptr, rG, rlo, rhi, out):
     """Counts (the columns of COUNT_COLUMNS) of one block of samples per task t in t0 .. t1 - 1:
     samples tstart[t] .. tstart[t] + tsize[t] - 1 of the stream keys[c] of cell c = tcell[t],
-    with that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells).
+    with that cell's chain arrays vals[c], c0[c], s0[c], consts[c] and J[c] (see count_cells);
+    ``ksph .. kcpl`` the domain's primitive types (:func:`~kinrel.domains.encoding.contains_lanes_of`:
+    None compiles without one) and ``nonnormal`` None for normal laws only (see
+    :meth:`~kinrel.reliability.montecarlo.compile.BatchChain.count_args`).
 
     Serial and without the GIL (``count_cells`` runs disjoint task ranges on threads,
     :func:`kinrel._numba.threads.run_ranges`): a parallel loop would compile its body twice. The
@@ -544,7 +547,7 @@ def block_counts(t0, t1, keys, tcell, tstart, tsize, do_lin, kinds, vals, c0, s0
             normals_lanes(key, g0, S, Z)
             _lane_params(Z, E, means, codes, lpar, ldiag, orow, ocol, oval, nonnormal)
             _lane_pose(kinds, vc, c0c, s0c, pmap, cidx, kc, E, P, W)
-            contains_lanes(dcodes, dparams, P, F)
+            contains_lanes_of(dcodes, dparams, P, F, ksph, kell, kcyl, kbox, kabd, kaba, kcone, kgeo, kcpl)
             for l in range(nl):
                 npos += F[0, l]
                 nori += F[1, l]
