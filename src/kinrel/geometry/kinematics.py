@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from kinrel._core.display import summary
+from kinrel._core.timing import setup_section
 from kinrel._core.validation import KinrelError, check_choice, check_positive
 from kinrel.geometry import kernels as _kernels
 from kinrel.geometry.fanuc import fanuc_structure
@@ -148,7 +149,7 @@ _PLANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _plan(model: RobotModel) -> _Plan:
-    """The model's :class:`_Plan` (checks that it is a model)."""
+    """The model's :class:`_Plan` (checks that it is a model); building it is set-up (:mod:`kinrel._core.timing`)."""
     try:
         return _PLANS[model]
     except KeyError:
@@ -157,12 +158,13 @@ def _plan(model: RobotModel) -> _Plan:
         _check_model(model)
         raise
     _check_model(model)
-    ch, full = model.chain(), model._chain_full
-    ci, cv, exact = _coupling_rows(np.ascontiguousarray(model.coupling))
-    mech = _identity_rows(model.n)
-    plan = _Plan(model.n, len(model.parameter_names), _fk_args(ch), _jac_args(full),
-                 (ci, cv) if exact else None, mech, np.ascontiguousarray(model.coupling),
-                 _read_only(model.limits))
+    with setup_section():  # once per model, as compiling a problem for the kernels is
+        ch, full = model.chain(), model._chain_full
+        ci, cv, exact = _coupling_rows(np.ascontiguousarray(model.coupling))
+        mech = _identity_rows(model.n)
+        plan = _Plan(model.n, len(model.parameter_names), _fk_args(ch), _jac_args(full),
+                     (ci, cv) if exact else None, mech, np.ascontiguousarray(model.coupling),
+                     _read_only(model.limits))
     _PLANS[model] = plan
     return plan
 
