@@ -315,15 +315,20 @@ def test_serial_and_parallel_kernels_agree_bitwise(name):
     for tool_frame in (False, True):
         jac = []
         for kernel in (lambda *a: k._jac_block(0, N, *a), k._jac_parallel):  # serial, threads
-            Jq, Jp = np.zeros((N, 6, m.n)), np.zeros((N, 6, P))
-            assert kernel(*ja, qm, ci, cv, m.limits, 0, m.coupling, tool_frame, Jq, Jp)
-            jac.append((Jq, Jp))
-        np.testing.assert_array_equal(jac[0][0], jac[1][0])
-        np.testing.assert_array_equal(jac[0][1], jac[1][1])
+            for with_poses in (False, True):
+                Jq, Jp, T = np.zeros((N, 6, m.n)), np.zeros((N, 6, P)), np.full((N if with_poses else 0, 4, 4), np.nan)
+                assert kernel(*ja, qm, ci, cv, m.limits, 0, m.coupling, tool_frame, Jq, Jp, T)
+                jac.append((Jq, Jp, T))
+        for other in jac[1:]:  # with or without the poses, serial or threads: the same Jacobians
+            np.testing.assert_array_equal(jac[0][0], other[0])
+            np.testing.assert_array_equal(jac[0][1], other[1])
+        np.testing.assert_array_equal(jac[1][2], jac[3][2])  # the poses, serial and threads
+        # the Jacobian kernel's poses (every parameter an elementary transform) are the FK's to rounding
+        np.testing.assert_allclose(jac[1][2], outs[0], rtol=0, atol=1e-14)
 
 
 def test_checked_entry_points_equal_the_public_functions():
-    from kinrel.geometry.kinematics import fk_checked, jacobians_checked
+    from kinrel.geometry.kinematics import fk_checked, jacobians_checked, poses_jacobians_checked
 
     m = get_robot("fanuc_lrmate200id7l")
     q, qm = random_q(m, np.random.default_rng(9), 7)
@@ -333,6 +338,14 @@ def test_checked_entry_points_equal_the_public_functions():
     Jq, Jp = jacobians_checked(m, qmc, tool_frame=True)
     np.testing.assert_array_equal(Jq, jacobian(m, q, frame="tool"))
     np.testing.assert_array_equal(Jp, parameter_jacobian(m, q, frame="tool"))
+    for shape in ((7, 6), (7, 1, 6), (6,)):  # both at once: the Jacobians bit for bit, the poses to rounding
+        qs = qmc.reshape(shape) if shape != (6,) else qmc[0]
+        T, Jq2, Jp2 = poses_jacobians_checked(m, qs, tool_frame=True)
+        Jq1, Jp1 = jacobians_checked(m, qs, tool_frame=True)
+        np.testing.assert_array_equal(Jq2, Jq1)
+        np.testing.assert_array_equal(Jp2, Jp1)
+        assert T.shape == shape[:-1] + (4, 4)
+        np.testing.assert_allclose(T, fk_checked(m, qs), rtol=0, atol=1e-14)
     # the user-convention Jacobian follows the coupling (J3_mech = J3 + J2): chain rule on the mechanical one
     Jmech = jacobian(m.with_joint_convention("mechanical"), qmc)
     np.testing.assert_allclose(jacobian(m, q), Jmech @ m.coupling, atol=1e-15)
@@ -352,7 +365,7 @@ def test_public_functions_validate_joints_once(monkeypatch):
         return check(self, q, **kw)
 
     monkeypatch.setattr(RobotModel, "check_joints", counting)
-    for name, at in (("_fk_poses", -2), ("_jac_block", -5)):  # at: the kernels' check (_jac_block: the serial kernel)
+    for name, at in (("_fk_poses", -2), ("_jac_block", -6)):  # at: the kernels' check (_jac_block: the serial kernel)
         def validating(*args, _kernel=getattr(kinematics, name), _name=name, _at=at):
             ok = _kernel(*args)
             if ok and args[_at] > 0:  # a refused batch goes on to check_joints; 0: mechanical angles, unchecked

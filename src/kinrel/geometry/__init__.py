@@ -25,7 +25,7 @@ __getattr__, __dir__, __all__ = attach(__name__, {
                                 "pose_error"],
     "kinrel.geometry.kinematics": [
         "SingularityDistances", "condition_number", "fk", "fk_chain", "fk_checked", "jacobian", "jacobians_checked",
-        "manipulability", "parameter_jacobian", "singularity_distances",
+        "manipulability", "parameter_jacobian", "poses_jacobians_checked", "singularity_distances",
     ],
     "kinrel.geometry.model": ["Chain", "Convention", "JointType", "RobotModel"],
     "kinrel.geometry.numerical": ["multistart"],

@@ -260,6 +260,12 @@ def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
     """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
         k, kinds, values, joints, cidx, consts, cs, sn, qm, True, out[k], False)
+    _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
+
+
+@nb.njit(cache=True, inline="always")
+def _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
+    """out[k] (4, 4) = the pose (R row-major, p)."""
     out[k, 0, 0] = r00
     out[k, 0, 1] = r01
     out[k, 0, 2] = r02
@@ -440,15 +446,18 @@ def fk_poses(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits,
 
 
 @nb.njit(cache=True, inline="always")
-def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp):
-    """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame.
+def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp, T):
+    """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame,
+    and the pose itself in T[k] when T is not empty.
 
     ``F`` (E, 12) is scratch: the frame (R row-major, p) before each elementary. Rotation
     elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``).
     """
     E = kinds.shape[0]
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
-        k, kinds, values, joints, cidx, consts, cs, sn, qm, False, F, True)
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, True, F, True)
+    if T.shape[0] > 0:
+        _store_pose(T, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
     for e in range(E):
         kd = kinds[e]
         if kd == 6:
@@ -532,28 +541,32 @@ def _jac_user(Jq, coupling):
 
 @nb.njit(cache=True)
 def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame,
-               Jq, Jp):
+               Jq, Jp, T):
     """Both Jacobians of poses k0 .. k1 - 1 of joint angles q (as :func:`_fk_block`), Jq with
-    respect to the user joints: the serial kernel (0, N), and the parallel kernel's block."""
+    respect to the user joints, and their poses in T (N, 4, 4) unless T is empty (0, 4, 4): the
+    serial kernel (0, N), and the parallel kernel's block."""
     Qb = np.empty((k1 - k0, ci.shape[0]))
     if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
         return False
     F = np.empty((kinds.shape[0], 12))
     Jqb = Jq[k0:k1]
     Jpb = Jp[k0:k1]
+    Tb = T[k0:k1] if T.shape[0] > 0 else T
     for k in range(k1 - k0):
-        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb)
+        _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, Qb, tool_frame, F, Jqb, Jpb, Tb)
     _jac_user(Jqb, coupling)
     return True
 
 
 @nb.njit(cache=True, parallel=True)
-def jac_parallel(kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp):
-    """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user joints."""
+def jac_parallel(kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp,
+                 T):
+    """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user
+    joints; the poses in T unless it is empty."""
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
     for b in nb.prange(nblk):
         ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
-                           limits, check, coupling, tool_frame, Jq, Jp)
+                           limits, check, coupling, tool_frame, Jq, Jp, T)
     return _all_true(ok)

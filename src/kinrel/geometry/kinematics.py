@@ -19,6 +19,7 @@ trajectories, estimators) calls them directly:
 * :func:`fk_checked` ``(model, qm) -> (..., 4, 4)``;
 * :func:`jacobians_checked` ``(model, qm, *, tool_frame) -> (Jq (..., 6, n), Jp (..., 6, P))``,
   ``Jq`` with respect to the *user* joints, as :func:`jacobian`;
+* :func:`poses_jacobians_checked` ``(model, qm, *, tool_frame) -> (T, Jq, Jp)``, both at once;
 * :func:`fk_chain` ``(chain, qm (N, n)) -> (N, 4, 4)`` on a compiled (possibly perturbed) chain.
 
 Serial and parallel kernels
@@ -59,6 +60,7 @@ __all__ = [
     "jacobian",
     "parameter_jacobian",
     "jacobians_checked",
+    "poses_jacobians_checked",
     "manipulability",
     "condition_number",
     "singularity_distances",
@@ -253,20 +255,34 @@ def jacobians_checked(model: RobotModel, qm: np.ndarray, *, tool_frame: bool) ->
     """
     plan = _plan(model)
     flat, batch = _flat(model, qm)
-    return _jac_run(plan, flat, plan.mech, _UNCHECKED, tool_frame, batch)  # type: ignore[return-value]
+    return _jac_run(plan, flat, plan.mech, _UNCHECKED, tool_frame, batch)[1:]  # type: ignore[index]
 
 
 def _jac_run(plan: _Plan, q: np.ndarray, rows: tuple, check: int, tool_frame: bool,
-             batch: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
-    """Both Jacobians of joint angles q (N, n) by the kernel (coupling rows ``rows``), in the batch
-    shape; None when the kernel's ``check`` refused them."""
+             batch: tuple[int, ...], poses: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(T, Jq, Jp)`` of joint angles q (N, n) by the Jacobian kernel (coupling rows ``rows``) in
+    the batch shape, the poses T only with ``poses`` (else an empty array); None when the kernel's
+    ``check`` refused the angles."""
     N = q.shape[0]
     Jq, Jp = np.zeros((N, 6, plan.n)), np.zeros((N, 6, plan.n_params))
-    args = (*plan.jac, q, *rows, plan.limits, check, plan.coupling, tool_frame, Jq, Jp)
+    T = np.empty((N if poses else 0, 4, 4))
+    args = (*plan.jac, q, *rows, plan.limits, check, plan.coupling, tool_frame, Jq, Jp, T)
     # serial below SERIAL_BELOW poses: starting a thread pool costs more than the work
     if not (_jac_block(0, N, *args) if N < SERIAL_BELOW else _jac_parallel(*args)):
         return None
-    return Jq.reshape(batch + (6, plan.n)), Jp.reshape(batch + (6, plan.n_params))
+    return (T.reshape(batch + (4, 4)) if poses else T, Jq.reshape(batch + (6, plan.n)),
+            Jp.reshape(batch + (6, plan.n_params)))
+
+
+def poses_jacobians_checked(model: RobotModel, qm: np.ndarray, *, tool_frame: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fk_checked` and :func:`jacobians_checked` at once, from one pass of the Jacobian
+    kernel: ``(T (..., 4, 4), Jq, Jp)``. The poses equal the FK's to rounding (the Jacobian
+    kernel walks the parameter chain, every parameter an elementary; the FK the folded one),
+    the Jacobians are :func:`jacobians_checked`'s bit for bit. One kernel instead of two: the
+    analytic and Monte Carlo set-up need not compile the FK kernel."""
+    plan = _plan(model)
+    flat, batch = _flat(model, qm)
+    return _jac_run(plan, flat, plan.mech, _UNCHECKED, tool_frame, batch, poses=True)  # type: ignore[return-value]  # unchecked: never None
 
 
 # --------------------------------------------------------------------------- API
@@ -378,7 +394,7 @@ def _jacobians(model: RobotModel, q: ArrayLike, frame: Frame, limits: Limits) ->
         flat, rows, check, batch = user
         res = _jac_run(plan, flat, rows, check, tool_frame, batch)
         if res is not None:
-            return res
+            return res[1], res[2]
     return jacobians_checked(model, _mechanical(model, q, limits), tool_frame=tool_frame)
 
 

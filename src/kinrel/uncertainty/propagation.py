@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from kinrel._core.display import field_item, quantity, summary
-from kinrel.geometry.kinematics import fk_checked, jacobians_checked
+from kinrel.geometry.kinematics import poses_jacobians_checked
 from kinrel.geometry.rotations import matrix_to_wpr, wpr_rate_matrix
 from kinrel.uncertainty.errormodel import ErrorModel
 
@@ -101,8 +101,7 @@ def propagate(error_model: ErrorModel, q: ArrayLike, *, limits: Literal["raise",
 def propagate_checked(error_model: ErrorModel, qm: np.ndarray) -> PoseDistribution:
     """:func:`propagate` at already-checked *mechanical* joint angles ``qm`` (..., n) (float64); nothing is validated."""
     model = error_model.model
-    T = fk_checked(model, qm)
-    Jfull = jacobians_checked(model, qm, tool_frame=True)[1]
+    T, _, Jfull = poses_jacobians_checked(model, qm, tool_frame=True)
     J = Jfull[..., error_model.indices]
     S = error_model.covariance
     mean = J @ error_model.mean

@@ -31,7 +31,7 @@ from kinrel._core.validation import KinrelError
 from kinrel._numba.special import GENNORM, MIXTURE, NORMAL, TRUNCNORM, UNIFORM
 from kinrel.domains import Domain
 from kinrel.domains.encoding import LANE_KINDS, present_kinds
-from kinrel.geometry.kinematics import fk, parameter_jacobian
+from kinrel.geometry.kinematics import poses_jacobians_checked
 from kinrel.geometry.model import CONST, RX, RY, RZ
 from kinrel.geometry.rotations import invert_transform
 from kinrel.reliability.analytic.linearise import linearize
@@ -324,7 +324,7 @@ def batch_chain(errors: ErrorModel, domain: Domain, q: ArrayLike) -> BatchChain:
     qa = np.asarray(q, dtype=float)
     if qa.ndim not in (1, 2) or qa.shape[-1] != model.n:
         raise KinrelError(f"q: expected configurations of shape (C, {model.n}), got {qa.shape}")
-    q2 = np.ascontiguousarray(qa.reshape(-1, model.n))
+    q2 = np.ascontiguousarray(model.check_joints(qa.reshape(-1, model.n), limits="ignore"))  # finite
     C = q2.shape[0]
     pidx = errors.indices
     mask = np.zeros(len(model.parameter_names), dtype=bool)
@@ -337,7 +337,9 @@ def batch_chain(errors: ErrorModel, domain: Domain, q: ArrayLike) -> BatchChain:
     cidx: list[int] = []
     vals: list[np.ndarray] = []
     consts: list[np.ndarray] = []
-    acc = invert_transform(fk(model, q2, limits="ignore"))
+    # the nominal poses and the tool-frame parameter Jacobian in one pass of the Jacobian kernel
+    T_nom, _, J_all = poses_jacobians_checked(model, model.to_mechanical(q2), tool_frame=True)
+    acc = invert_transform(T_nom)
     acc_identity = False
     seen: set[int] = set()
     identity = np.broadcast_to(np.eye(4), (C, 4, 4))  # read-only: a product with it is a new array
@@ -381,7 +383,7 @@ def batch_chain(errors: ErrorModel, domain: Domain, q: ArrayLike) -> BatchChain:
         raise KinrelError(f"error model: parameters {missing} are not in the kinematic chain")
     V = np.ascontiguousarray(np.stack(vals, axis=1)) if vals else np.zeros((C, 0))
     Cs = np.ascontiguousarray(np.stack(consts, axis=1)) if consts else np.zeros((C, 1, 4, 4))
-    J = np.ascontiguousarray(parameter_jacobian(model, q2, frame="tool")[..., pidx])
+    J = np.ascontiguousarray(J_all[..., pidx])
     ints = lambda x: np.array(x, dtype=np.int64)  # noqa: E731
     return BatchChain(ints(kinds), ints(pmap), ints(cidx), V, np.cos(V), np.sin(V), Cs, J, _fixed(errors, domain))
 
