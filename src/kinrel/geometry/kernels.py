@@ -445,10 +445,14 @@ def fk_poses(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits,
     return True
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp, T):
     """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame,
     and the pose itself in T[k] when T is not empty.
+
+    An ordinary call of :func:`_jac_block` (a pose's work is some thousand flops, the call's
+    reference counting a few dozen): inlined, Numba copied and typed its IR again, some tenths
+    of a second of every first run.
 
     ``F`` (E, 12) is scratch: the frame (R row-major, p) before each elementary. Rotation
     elementaries no joint drives take their cosine/sine from ``cs``/``sn`` (value ``values[e]``).
