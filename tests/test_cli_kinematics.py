@@ -77,3 +77,68 @@ def test_out_of_limits_warning_flag(capsys):
     code, out, err = run(capsys, "fk", "fanuc_lrmate200id7l", "0", "0", "0", "0", "130", "0", "--deg",
                          "--allow-out-of-limits")
     assert code == 0 and "warning" in err and "outside its limits" in err
+
+
+# ---------------------------------------------------------------- few poses: the kernels as Python
+def _cli_process(*argv, compiled=False):
+    """``python -m kinrel.cli ARGV`` in a child process: (exit code, stdout, whether Numba was imported).
+
+    ``compiled``: with NUMBA_DISABLE_JIT=0, which the CLI keeps (the kernels compiled, from the cache)."""
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    src = str(pathlib.Path(__file__).resolve().parents[1] / "src")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    env["PYTHONPATH"] = src
+    if compiled:
+        env["NUMBA_DISABLE_JIT"] = "0"
+    code = ("import sys\nfrom kinrel.cli import main\nsys.argv = ['kinrel', *sys.argv[1:]]\nrc = main()\n"
+            "sys.stderr.write('numba imported: %s\\n' % ('numba' in sys.modules))\nsys.exit(rc)")
+    cp = subprocess.run([sys.executable, "-c", code, *map(str, argv)], env=env, capture_output=True, text=True, timeout=300)
+    assert "numba imported: " in cp.stderr, cp.stderr
+    return cp.returncode, cp.stdout, "numba imported: True" in cp.stderr
+
+
+@pytest.mark.parametrize("name", ["fanuc_lrmate200id7l", "ur5e", "franka_panda", "planar_2r"])
+def test_fk_of_one_configuration_runs_the_kernels_as_python_with_the_compiled_bits(name):
+    """kinrel fk of one configuration does not import Numba (its kernels run as Python, ~1 ms, where
+    Numba's first use costs 0.3-0.4 s) and prints the compiled library's pose bit for bit."""
+    m = get_robot(name)
+    rng = np.random.default_rng(5)
+    lo, hi = m.limits[:, 0], m.limits[:, 1]
+    qm = lo + (hi - lo) * rng.uniform(0.1, 0.9, m.n)
+    q = m.from_mechanical(qm)
+    code, out, numba_imported = _cli_process("fk", name, *[repr(float(v)) for v in q], "--json")
+    assert code == 0 and not numba_imported
+    rec = json.loads(out)
+    T = fk(m, q[None])[0]  # compiled, in this process
+    np.testing.assert_array_equal(rec["position"], T[:3, 3])
+    np.testing.assert_array_equal(rec["rotation"], T[:3, :3])
+
+
+def test_ik_of_one_pose_prints_the_same_interpreted_and_compiled():
+    """kinrel ik of one pose, closed form (FANUC) and numerical (xArm 7, random starts): the same
+    output byte for byte with the kernels as Python and compiled; a --csv batch is compiled."""
+    for argv in (("ik", "fanuc_lrmate200id7l", "0.6", "0.1", "0.3", "180", "0", "0", "--deg", "--json"),
+                 ("ik", "xarm7", "0.4", "0.1", "0.3", "180", "0", "0", "--deg", "--json")):
+        c1, out1, imported1 = _cli_process(*argv)
+        c2, out2, imported2 = _cli_process(*argv, compiled=True)
+        assert c1 == c2 == 0 and not imported1 and imported2
+        assert out1 == out2 and json.loads(out1)["solutions"]
+
+
+def test_a_batch_or_many_starts_compiles(tmp_path):
+    from kinrel.cli import _few_poses, build_parser
+
+    f = tmp_path / "q.csv"
+    f.write_text("0,0,0,0,0,0\n")
+    p = build_parser()
+    assert _few_poses(p.parse_args(["fk", "ur5e", "0", "0", "0", "0", "0", "0"]))
+    assert not _few_poses(p.parse_args(["fk", "ur5e", "--csv", str(f)]))
+    assert _few_poses(p.parse_args(["ik", "xarm7", "0.4", "0.1", "0.3", "180", "0", "0", "--deg"]))
+    assert not _few_poses(p.parse_args(["ik", "xarm7", "0.4", "0.1", "0.3", "180", "0", "0", "--deg", "--starts", "1000"]))
+    assert not _few_poses(p.parse_args(["robots"]))
+    code, out, numba_imported = _cli_process("fk", "ur5e", "--csv", str(f), "--json")
+    assert code == 0 and numba_imported and len(json.loads(out)) == 1

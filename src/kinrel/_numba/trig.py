@@ -32,8 +32,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
+
+from kinrel._numba.jit import njit
 
 __all__ = ["BOUND", "sincos", "sincos_lanes", "SIN_COEFFS", "COS_COEFFS", "PIO2_SPLIT"]
 
@@ -54,7 +55,7 @@ _S1, _S2, _S3, _S4, _S5, _S6 = SIN_COEFFS
 _C1, _C2, _C3, _C4, _C5, _C6 = COS_COEFFS
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _reduced(x):
     """(cos x, sin x) by the polynomial path (any x; meaningful for |x| <= BOUND)."""
     k = (x * _TWO_OVER_PI + _ROUND) - _ROUND
@@ -87,7 +88,7 @@ def _reduced(x):
     return cv, sv
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def sincos(x):
     """(cos x, sin x) of one float, error < 1 ulp (the C library's beyond :data:`BOUND`, inf, NaN)."""
     if abs(x) <= BOUND:
@@ -95,7 +96,7 @@ def sincos(x):
     return math.cos(x), math.sin(x)
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def sincos_lanes(X, C, S):
     """C[l], S[l] = :func:`sincos` (X[l]) for every l of X (1-D; C and S at least as long).
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
 import sys
 import warnings
@@ -101,9 +102,26 @@ def _check_args(args) -> None:
         raise KinrelError(f"--seed: expected an integer >= 0, got {seed}")
 
 
+def _few_poses(args) -> bool:
+    """Whether the command's work is a few poses (its parser's ``few_poses(args)``: ``fk`` of one
+    configuration, ``ik`` of one pose with at most the default starts).
+
+    Then, in a process of its own (:func:`main` reading ``sys.argv``, before Numba is imported),
+    the kernels run as the Python they are written in (``NUMBA_DISABLE_JIT``): the same
+    operations in the same order, so the same bits (tests/test_cli_kinematics.py compares them),
+    in about a millisecond, where loading the compiled kernels from the cache costs Numba's
+    first-use initialisation, 0.3-0.4 s (its registries, and SciPy's linear algebra, imported
+    to find a BLAS). A batch (``--csv``) is compiled as usual.
+    """
+    few = getattr(args, "few_poses", None)
+    return bool(few is not None and few(args))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if argv is None and "numba" not in sys.modules and _few_poses(args):
+        os.environ.setdefault("NUMBA_DISABLE_JIT", "1")  # this process only: it computes one command and exits
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

@@ -25,7 +25,8 @@ def register(sub) -> None:
     p.add_argument("--mechanical", action="store_true", help="mechanical joint convention instead of the maker's")
     p.add_argument("--allow-out-of-limits", action="store_true", help="warn instead of failing outside the joint limits")
     p.add_argument("--json", action="store_true", help="machine-readable output (SI)")
-    p.set_defaults(func=run)
+    # one configuration: a few kernel calls, which run as Python (kinrel.cli._few_poses)
+    p.set_defaults(func=run, few_poses=lambda a: a.csv is None)
 
 
 def run(args) -> int:

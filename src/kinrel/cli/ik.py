@@ -39,7 +39,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="machine-readable output (SI)")
     # values such as -90deg are positional values, not options
     p._negative_number_matcher = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?[a-z]*$")
-    p.set_defaults(func=run)
+    # one pose and at most the default starts: a few kernel calls, which run as Python (kinrel.cli._few_poses)
+    p.set_defaults(func=run, few_poses=lambda a: a.csv is None and a.starts <= 64)
 
 
 def _parse_pose(values: list[str], mm: bool, deg: bool) -> np.ndarray:

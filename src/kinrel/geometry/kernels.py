@@ -21,9 +21,9 @@ computes a small batch: the one-pose latency); the cosines and sines of the join
 """
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
+from kinrel._numba.jit import njit, prange
 from kinrel._numba.trig import sincos, sincos_lanes
 
 # Every elementary is applied with the operations (in the order) of the elementary-by-
@@ -36,7 +36,7 @@ from kinrel._numba.trig import sincos, sincos_lanes
 LANES = 64
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _const_trig(kinds, values, joints, plus_zero, cs, sn):
     """cos/sin of every rotation elementary no joint drives, at ``values[e] + 0.0`` (the FK's
     value, ``plus_zero``) or ``values[e]`` (the Jacobian's: the two differ for -0.0 only)."""
@@ -47,7 +47,7 @@ def _const_trig(kinds, values, joints, plus_zero, cs, sn):
             cs[e], sn[e] = sincos(v)
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _free_trig(kinds, values, joints, plus_zero):
     """(cs, sn) (E,): :func:`_const_trig` of the chain (zero where no free rotation); called from
     Python once per model and chain (``plus_zero``: True for the FK, False for the Jacobians)."""
@@ -57,7 +57,7 @@ def _free_trig(kinds, values, joints, plus_zero):
     return cs, sn
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _all_true(ok):
     """Whether every entry of the bool array ok is True (the blocks' checks)."""
     for b in range(ok.shape[0]):
@@ -66,7 +66,7 @@ def _all_true(ok):
     return True
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def times_rot(kd, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22):
     """R <- R Rot_kd(angle) (kd = RX, RY, RZ) from the angle's cosine c and sine s."""
     if kd == 3:  # columns 1, 2
@@ -102,7 +102,7 @@ def times_rot(kd, c, s, r00, r01, r02, r10, r11, r12, r20, r21, r22):
     return r00, r01, r02, r10, r11, r12, r20, r21, r22
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
     """p + v R[:, kd]: the position after a translation by v along axis kd (TX, TY, TZ)."""
     if kd == 0:
@@ -116,14 +116,14 @@ def times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _const_entries(consts, ci):
     """The rotation (row-major) and translation entries of the constant ``consts[ci]`` (4, 4)."""
     return (consts[ci, 0, 0], consts[ci, 0, 1], consts[ci, 0, 2], consts[ci, 1, 0], consts[ci, 1, 1], consts[ci, 1, 2],
             consts[ci, 2, 0], consts[ci, 2, 1], consts[ci, 2, 2], consts[ci, 0, 3], consts[ci, 1, 3], consts[ci, 2, 3])
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def times_entries(c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2,
                   r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
     """(R C_R, p + R C_t): the pose (R row-major, p) times the constant of rotation entries
@@ -136,7 +136,7 @@ def times_entries(c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2,
             p2 + (r20 * t0 + r21 * t1 + r22 * t2))
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def times_const(consts, ci, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
     """(R C_R, p + R C_t): the pose (R row-major, p) times the constant ``consts[ci]`` (4, 4)."""
     c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2 = _const_entries(consts, ci)
@@ -144,7 +144,7 @@ def times_const(consts, ci, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1,
                          r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def lane_set(P, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
     """P (12, LANES) <- the pose (R row-major, p) on every lane (rows 0-8 R, 9-11 p)."""
     for l in range(LANES):
@@ -162,7 +162,7 @@ def lane_set(P, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
         P[11, l] = p2
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def lane_const(P, consts, ci):
     """:func:`times_const` on every lane of P (12, LANES), the entries written out (they vectorise)."""
     c00, c01, c02, c10, c11, c12, c20, c21, c22, t0, t1, t2 = _const_entries(consts, ci)
@@ -190,7 +190,7 @@ def lane_const(P, consts, ci):
         P[8, l] = r20 * c02 + r21 * c12 + r22 * c22
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def lane_rotate(P, kd, C, S):
     """:func:`times_rot` on every lane of P (12, LANES), lane l by the cosine C[l] and sine S[l]."""
     ci = (kd - 2) % 3  # the columns (ci, cj) of times_rot: x (3): 1, 2; y (4): 2, 0; z (5): 0, 1
@@ -207,7 +207,7 @@ def lane_rotate(P, kd, C, S):
             P[b, l] = pb * c - pa * s
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, store):
     """The pose (R row-major, p) of pose ``k`` (mechanical angles qm[k]), elementary by elementary:
     a joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
@@ -255,7 +255,7 @@ def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, s
     return r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
     """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
@@ -263,7 +263,7 @@ def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
     _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2):
     """out[k] (4, 4) = the pose (R row-major, p)."""
     out[k, 0, 0] = r00
@@ -287,7 +287,7 @@ def _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
 _BLOCK = 512  # poses per parallel work item of the FK kernel
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C, S, XL, CL, SL):
     """out[g0 .. g0 + LANES - 1] = FK of LANES poses at once (each lane the operations of
     :func:`_fk_pose`): the cosine and sine of every joint angle of every lane first, in one
@@ -352,7 +352,7 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C
         out[k, 3, 3] = 1.0
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
     """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one
     (cs/sn from :func:`_const_trig`, rj as in :func:`_fk_lanes`)."""
@@ -372,7 +372,7 @@ def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
         _fk_pose(kk, kinds, values, joints, cidx, consts, cs, sn, qm, out)
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
     """Qb[k - k0] = the mechanical angles of the joint angles q[k], k0 <= k < k1, by the coupling's
     rows: ``Qb[., j] = q[., ci[j, 0]] cv[j, 0] (+ q[., ci[j, 1]] cv[j, 1] when ci[j, 1] >= 0)``.
@@ -400,7 +400,7 @@ def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
     return True
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
     """FK of poses k0 .. k1 - 1 of joint angles q (converted and checked by :func:`_user_block`;
     False, nothing computed, if refused): the serial kernel (k0, k1 = 0, N), and one compiled
@@ -421,19 +421,19 @@ def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv
 # (ci, cv) of :func:`_user_block`, which it converts and checks (``check``: 0 nothing, 1 finite,
 # 2 finite and inside ``limits``) block by block as it computes, and returns whether all passed
 # (the caller then reports what did not).
-@nb.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def fk_parallel(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
     """FK of joint angles q (N, n) into out (N, 4, 4), blocks of :data:`_BLOCK` poses in parallel."""
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
-    for b in nb.prange(nblk):
+    for b in prange(nblk):
         ok[b] = _fk_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv,
                           limits, check, out)
     return _all_true(ok)
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def fk_poses(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
     """FK pose by pose, without lane groups (``rj`` unused): for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
@@ -445,7 +445,7 @@ def fk_poses(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits,
     return True
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_frame, F, Jq, Jp, T):
     """Geometric (mechanical joints) and parameter Jacobians of pose ``k``, world or tool frame,
     and the pose itself in T[k] when T is not empty.
@@ -510,7 +510,7 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
             Jq[k, 5, c] += w2
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _jac_user(Jq, coupling):
     """Jq (N, 6, n) <- Jq @ coupling: the geometric Jacobians with respect to the user joints
     (chain rule through q_mech = coupling @ q_user), each sum over the non-zero entries of a
@@ -543,7 +543,7 @@ def _jac_user(Jq, coupling):
                 Jq[k, r, i] = acc
 
 
-@nb.njit(cache=True)
+@njit(cache=True)
 def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame,
                Jq, Jp, T):
     """Both Jacobians of poses k0 .. k1 - 1 of joint angles q (as :func:`_fk_block`), Jq with
@@ -562,7 +562,7 @@ def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, c
     return True
 
 
-@nb.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def jac_parallel(kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp,
                  T):
     """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user
@@ -570,7 +570,7 @@ def jac_parallel(kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
-    for b in nb.prange(nblk):
+    for b in prange(nblk):
         ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
                            limits, check, coupling, tool_frame, Jq, Jp, T)
     return _all_true(ok)
