@@ -36,24 +36,19 @@ from kinrel._numba.trig import sincos, sincos_lanes
 LANES = 64
 
 
-@njit(cache=True, inline="always")
-def _const_trig(kinds, values, joints, plus_zero, cs, sn):
-    """cos/sin of every rotation elementary no joint drives, at ``values[e] + 0.0`` (the FK's
-    value, ``plus_zero``) or ``values[e]`` (the Jacobian's: the two differ for -0.0 only)."""
-    for e in range(kinds.shape[0]):
-        kd = kinds[e]
-        if 3 <= kd < 6 and joints[e] < 0:
-            v = values[e] + 0.0 if plus_zero else values[e]
-            cs[e], sn[e] = sincos(v)
+def free_trig(kinds: np.ndarray, values: np.ndarray, joints: np.ndarray, plus_zero: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(cs, sn) (E,): cos/sin of every rotation elementary no joint drives (zero elsewhere), at
+    ``values[e] + 0.0`` (the FK's value, ``plus_zero``) or ``values[e]`` (the Jacobian's: the two
+    differ for -0.0 only), by :func:`sincos` (the kernels' bits).
 
-
-@njit(cache=True)
-def _free_trig(kinds, values, joints, plus_zero):
-    """(cs, sn) (E,): :func:`_const_trig` of the chain (zero where no free rotation); called from
-    Python once per model and chain (``plus_zero``: True for the FK, False for the Jacobians)."""
+    Python, once per model and chain: a few calls of the compiled sincos, where a kernel of its
+    own cost a third of a second of every first run.
+    """
     cs = np.zeros(kinds.shape[0])
     sn = np.zeros(kinds.shape[0])
-    _const_trig(kinds, values, joints, plus_zero, cs, sn)
+    for e in np.flatnonzero((kinds >= 3) & (kinds < 6) & (joints < 0)).tolist():
+        v = float(values[e])
+        cs[e], sn[e] = sincos(v + 0.0 if plus_zero else v)
     return cs, sn
 
 
@@ -212,7 +207,7 @@ def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, s
     """The pose (R row-major, p) of pose ``k`` (mechanical angles qm[k]), elementary by elementary:
     a joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
     (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); a free rotation's cosine and sine
-    are cs[e], sn[e] (:func:`_const_trig`), a joint's :func:`sincos`. With ``store``, F[e] (12,)
+    are cs[e], sn[e] (:func:`free_trig`), a joint's :func:`sincos`. With ``store``, F[e] (12,)
     is the frame before elementary e.
 
     The arrays are read here, in the loop, and only scalars go to the inlined chain operations:
@@ -257,7 +252,7 @@ def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, s
 
 @njit(cache=True, inline="always")
 def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
-    """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`_const_trig`."""
+    """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`free_trig`."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
         k, kinds, values, joints, cidx, consts, cs, sn, qm, True, out[k], False)
     _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
@@ -355,7 +350,7 @@ def _fk_lanes(g0, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out, P, C
 @njit(cache=True, inline="always")
 def _fk_range(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, qm, out):
     """FK of poses k0 .. k1 - 1: whole lane groups by :func:`_fk_lanes`, the rest one by one
-    (cs/sn from :func:`_const_trig`, rj as in :func:`_fk_lanes`)."""
+    (cs/sn from :func:`free_trig`, rj as in :func:`_fk_lanes`)."""
     R = rj.shape[0]
     P = np.empty((12, LANES))
     C = np.empty(LANES)
@@ -416,7 +411,7 @@ def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv
 # called with the whole range ``0, N``) and the parallel ones loop over blocks of them: one
 # compiled copy of the block code each (a function around it, serial, compiled it once more).
 # Every kernel takes the chain's arrays, the cosines and sines of its free rotations (cs, sn:
-# :func:`_free_trig`) and, for the FK, its joint rotations rj, gathered once per model by the
+# :func:`free_trig`) and, for the FK, its joint rotations rj, gathered once per model by the
 # caller (:mod:`kinrel.geometry.kinematics`); then joint angles q (N, n) and the coupling rows
 # (ci, cv) of :func:`_user_block`, which it converts and checks (``check``: 0 nothing, 1 finite,
 # 2 finite and inside ``limits``) block by block as it computes, and returns whether all passed

@@ -76,7 +76,6 @@ _fk_block: Any = _kernels._fk_block
 _fk_parallel: Any = _kernels.fk_parallel
 _jac_block: Any = _kernels._jac_block
 _jac_parallel: Any = _kernels.jac_parallel
-_free_trig: Any = _kernels._free_trig
 
 #: Batches of fewer poses run the serial kernels: starting a thread pool costs more than the work.
 SERIAL_BELOW = 512
@@ -97,14 +96,14 @@ def _fk_run(fk_args: tuple, q: np.ndarray, ci: np.ndarray, cv: np.ndarray, limit
 def _fk_args(chain: Chain) -> tuple:
     """The FK kernels' arrays of a chain: (kinds, values, joints, cidx, consts, cs, sn, rj), with the
     cosines and sines of its free rotations (cs, sn) and its joint rotations rj, gathered once."""
-    cs, sn = _free_trig(chain.kinds, chain.values, chain.joints, True)
+    cs, sn = _kernels.free_trig(chain.kinds, chain.values, chain.joints, True)
     rj = np.flatnonzero((chain.kinds >= 3) & (chain.kinds < 6) & (chain.joints >= 0)).astype(np.int64)
     return chain.kinds, chain.values, chain.joints, chain.const_index, chain.consts, cs, sn, rj
 
 
 def _jac_args(chain: Chain) -> tuple:
     """The Jacobian kernels' arrays of a chain: (kinds, values, joints, params, cidx, consts, cs, sn)."""
-    cs, sn = _free_trig(chain.kinds, chain.values, chain.joints, False)
+    cs, sn = _kernels.free_trig(chain.kinds, chain.values, chain.joints, False)
     return chain.kinds, chain.values, chain.joints, chain.params, chain.const_index, chain.consts, cs, sn
 
 
