@@ -396,45 +396,49 @@ def _user_block(q, k0, k1, ci, cv, limits, check, Qb):
 
 
 @njit(cache=True)
-def _fk_block(k0, k1, kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+def _fk_block(k0, k1, ints, floats, consts, rj, q, ci, cv, limits, check, out):
     """FK of poses k0 .. k1 - 1 of joint angles q (converted and checked by :func:`_user_block`;
     False, nothing computed, if refused): the serial kernel (k0, k1 = 0, N), and one compiled
     copy of the lane code, which the parallel kernel calls per block."""
     Qb = np.empty((k1 - k0, ci.shape[0]))
     if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
         return False
-    _fk_range(0, k1 - k0, kinds, values, joints, cidx, consts, cs, sn, rj, Qb, out[k0:k1])
+    _fk_range(0, k1 - k0, ints[0], floats[0], ints[1], ints[2], consts, floats[1], floats[2], rj, Qb, out[k0:k1])
     return True
 
 
 # The serial kernels are the blocks' functions themselves (:func:`_fk_block`, :func:`_jac_block`,
 # called with the whole range ``0, N``) and the parallel ones loop over blocks of them: one
 # compiled copy of the block code each (a function around it, serial, compiled it once more).
-# Every kernel takes the chain's arrays, the cosines and sines of its free rotations (cs, sn:
-# :func:`free_trig`) and, for the FK, its joint rotations rj, gathered once per model by the
-# caller (:mod:`kinrel.geometry.kinematics`); then joint angles q (N, n) and the coupling rows
+# Every kernel takes the chain's arrays packed, gathered once per model by the caller
+# (:mod:`kinrel.geometry.kinematics`): ``ints`` (kinds, joints, cidx; the Jacobian's kinds,
+# joints, params, cidx) and ``floats`` (values and the cosines and sines cs, sn of its free
+# rotations, :func:`free_trig`), one row each, consts and, for the FK, its joint rotations rj
+# (a call from Python pays Numba's dispatch per argument, some 60 ns: five arrays fewer took a
+# fifth off a one-pose call); then joint angles q (N, n) and the coupling rows
 # (ci, cv) of :func:`_user_block`, which it converts and checks (``check``: 0 nothing, 1 finite,
 # 2 finite and inside ``limits``) block by block as it computes, and returns whether all passed
 # (the caller then reports what did not).
 @njit(cache=True, parallel=True)
-def fk_parallel(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+def fk_parallel(ints, floats, consts, rj, q, ci, cv, limits, check, out):
     """FK of joint angles q (N, n) into out (N, 4, 4), blocks of :data:`_BLOCK` poses in parallel."""
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
     for b in prange(nblk):
-        ok[b] = _fk_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv,
-                          limits, check, out)
+        ok[b] = _fk_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), ints, floats, consts, rj, q, ci, cv, limits, check, out)
     return _all_true(ok)
 
 
 @njit(cache=True)
-def fk_poses(kinds, values, joints, cidx, consts, cs, sn, rj, q, ci, cv, limits, check, out):
+def fk_poses(ints, floats, consts, rj, q, ci, cv, limits, check, out):
     """FK pose by pose, without lane groups (``rj`` unused): for a few poses, which then do not
     pay the lane code's compilation (seconds on a first run) for nothing."""
     Qb = np.empty((q.shape[0], ci.shape[0]))
     if not _user_block(q, np.int64(0), q.shape[0], ci, cv, limits, check, Qb):  # int64, not a literal 0: _jac_block's signature
         return False
+    kinds, joints, cidx = ints[0], ints[1], ints[2]
+    values, cs, sn = floats[0], floats[1], floats[2]
     for k in range(q.shape[0]):
         _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, Qb, out)
     return True
@@ -539,14 +543,15 @@ def _jac_user(Jq, coupling):
 
 
 @njit(cache=True)
-def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame,
-               Jq, Jp, T):
+def _jac_block(k0, k1, ints, floats, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp, T):
     """Both Jacobians of poses k0 .. k1 - 1 of joint angles q (as :func:`_fk_block`), Jq with
     respect to the user joints, and their poses in T (N, 4, 4) unless T is empty (0, 4, 4): the
     serial kernel (0, N), and the parallel kernel's block."""
     Qb = np.empty((k1 - k0, ci.shape[0]))
     if not _user_block(q, k0, k1, ci, cv, limits, check, Qb):
         return False
+    kinds, joints, params, cidx = ints[0], ints[1], ints[2], ints[3]
+    values, cs, sn = floats[0], floats[1], floats[2]
     F = np.empty((kinds.shape[0], 12))
     Jqb = Jq[k0:k1]
     Jpb = Jp[k0:k1]
@@ -558,14 +563,13 @@ def _jac_block(k0, k1, kinds, values, joints, params, cidx, consts, cs, sn, q, c
 
 
 @njit(cache=True, parallel=True)
-def jac_parallel(kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp,
-                 T):
+def jac_parallel(ints, floats, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp, T):
     """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user
     joints; the poses in T unless it is empty."""
     N = q.shape[0]
     nblk = (N + _BLOCK - 1) // _BLOCK
     ok = np.ones(nblk, np.bool_)
     for b in prange(nblk):
-        ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), kinds, values, joints, params, cidx, consts, cs, sn, q, ci, cv,
-                           limits, check, coupling, tool_frame, Jq, Jp, T)
+        ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), ints, floats, consts, q, ci, cv, limits, check, coupling,
+                           tool_frame, Jq, Jp, T)
     return _all_true(ok)

@@ -93,18 +93,27 @@ def _fk_run(fk_args: tuple, q: np.ndarray, ci: np.ndarray, cv: np.ndarray, limit
     return _fk_parallel(*fk_args, q, ci, cv, limits, check, out)
 
 
+def _packed(rows: list[np.ndarray], dtype: type) -> np.ndarray:
+    """Rows of equal length as one C-contiguous array (E arrays of a chain in one kernel argument)."""
+    return np.ascontiguousarray(np.stack(rows), dtype=dtype)
+
+
 def _fk_args(chain: Chain) -> tuple:
-    """The FK kernels' arrays of a chain: (kinds, values, joints, cidx, consts, cs, sn, rj), with the
-    cosines and sines of its free rotations (cs, sn) and its joint rotations rj, gathered once."""
+    """The FK kernels' arrays of a chain, gathered once: ints (3, E) (kinds, joints, cidx), floats
+    (3, E) (values, and cs, sn: the cosines and sines of its free rotations), consts and its joint
+    rotations rj (:mod:`kinrel.geometry.kernels`)."""
     cs, sn = _kernels.free_trig(chain.kinds, chain.values, chain.joints, True)
     rj = np.flatnonzero((chain.kinds >= 3) & (chain.kinds < 6) & (chain.joints >= 0)).astype(np.int64)
-    return chain.kinds, chain.values, chain.joints, chain.const_index, chain.consts, cs, sn, rj
+    return (_packed([chain.kinds, chain.joints, chain.const_index], np.int64),
+            _packed([chain.values, cs, sn], np.float64), chain.consts, rj)
 
 
 def _jac_args(chain: Chain) -> tuple:
-    """The Jacobian kernels' arrays of a chain: (kinds, values, joints, params, cidx, consts, cs, sn)."""
+    """The Jacobian kernels' arrays of a chain: ints (4, E) (kinds, joints, params, cidx), floats
+    (3, E) (values, cs, sn) and consts."""
     cs, sn = _kernels.free_trig(chain.kinds, chain.values, chain.joints, False)
-    return chain.kinds, chain.values, chain.joints, chain.params, chain.const_index, chain.consts, cs, sn
+    return (_packed([chain.kinds, chain.joints, chain.params, chain.const_index], np.int64),
+            _packed([chain.values, cs, sn], np.float64), chain.consts)
 
 
 def _coupling_rows(coupling: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
