@@ -23,6 +23,7 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 from numba.extending import intrinsic
 
 from kinrel._core.validation import KinrelError
+from kinrel._numba.threads import run_ranges
 
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -216,14 +217,19 @@ def normals_lanes(key, i0, S, Z):
 
 
 
-@nb.njit(cache=True, parallel=True)
-def normals_block(key, start, out, zx, zr):
+def normals_block(key, start, out, zx, zr) -> None:
     """Fill ``out`` (n, k) with the standard normals of samples start..start+n-1: row r is
     std_normal's sequence on stream_state(key, start + r), drawn 64 rows at a time by
-    :func:`normals_lanes` (``zx``/``zr`` must be ``ZIG_X``/``ZIG_R``)."""
+    :func:`normals_lanes` (``zx``/``zr`` must be ``ZIG_X``/``ZIG_R``); groups of 64 rows
+    on threads (:func:`normals_groups`, :func:`kinrel._numba.threads.run_ranges`)."""
+    run_ranges(normals_groups, (out.shape[0] + 63) // 64, key, start, out, zx, zr)
+
+
+@nb.njit(cache=True, nogil=True)
+def normals_groups(g0, g1, key, start, out, zx, zr):
+    """Groups g0 .. g1 - 1 of 64 rows of :func:`normals_block`."""
     n, k = out.shape
-    ng = (n + 63) // 64
-    for g in nb.prange(ng):
+    for g in range(g0, g1):
         S = np.empty(64, dtype=np.uint64)
         Z = np.empty((k, 64))
         r0 = g * 64
