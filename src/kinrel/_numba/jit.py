@@ -1,4 +1,4 @@
-"""``njit`` of the kinematics kernels: Numba's, or plain Python where the kernels
+"""``njit`` and ``prange`` of the kinematics kernels: Numba's, or plain Python where the kernels
 run interpreted.
 
 A command whose work is a few poses (``kinrel fk`` of one configuration, ``kinrel ik`` of one
@@ -19,17 +19,20 @@ import os
 import sys
 from typing import Any
 
-__all__ = ["INTERPRETED", "njit"]
+__all__ = ["INTERPRETED", "njit", "prange"]
 
 #: The kernels are plain Python in this process (NUMBA_DISABLE_JIT set before Numba was imported).
 INTERPRETED: bool = os.environ.get("NUMBA_DISABLE_JIT", "0").strip() not in ("", "0") and "numba" not in sys.modules
 
 njit: Any
+prange: Any
 if INTERPRETED:
     def njit(*args: Any, **options: Any) -> Any:
         """The function itself, as ``numba.njit`` returns it under ``NUMBA_DISABLE_JIT``."""
         if len(args) == 1 and callable(args[0]) and not options:
             return args[0]
         return lambda f: f
+
+    prange = range
 else:
-    from numba import njit
+    from numba import njit, prange

@@ -225,7 +225,7 @@ def normals_block(key, start, out, zx, zr) -> None:
     run_ranges(normals_groups, (out.shape[0] + 63) // 64, key, start, out, zx, zr)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def normals_groups(g0, g1, key, start, out, zx, zr):
     """Groups g0 .. g1 - 1 of 64 rows of :func:`normals_block`."""
     n, k = out.shape

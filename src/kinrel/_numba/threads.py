@@ -5,7 +5,12 @@ A kernel ``kernel(t0, t1, *args)`` compiled with ``nogil=True`` handles items
 does not depend on how the items are split or on the threads. :func:`run_ranges` runs it
 on Numba's thread count (:func:`numba.get_num_threads`: ``NUMBA_NUM_THREADS``, or what a
 worker set with :func:`numba.set_num_threads`), in the calling thread when that is one or
-there is one item. Against a Numba parallel loop (``prange``) it compiles the kernel once,
+there is one item. A kernel that replaces a parallel loop is compiled with
+``error_model="numpy"``, as Numba compiles a parallel loop's body, so it keeps the loop's
+semantics (a division by zero gives inf or NaN, not an exception). A kernel whose inner loop
+calls other kernels with arrays per item can be slower than the parallel loop was (measured:
+the directional IS four times); time it against the loop before converting. Against a Numba
+parallel loop (``prange``) it compiles the kernel once,
 by the normal pipeline: a parallel loop compiles its body as a separate function that is
 optimised and turned into machine code again with everything it calls, seconds of every
 first run for the Monte Carlo kernel.

@@ -23,8 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kinrel._numba.jit import njit
-from kinrel._numba.threads import run_ranges
+from kinrel._numba.jit import njit, prange
 from kinrel._numba.trig import sincos, sincos_lanes
 
 # Every elementary is applied with the operations (in the order) of the elementary-by-
@@ -51,6 +50,15 @@ def free_trig(kinds: np.ndarray, values: np.ndarray, joints: np.ndarray, plus_ze
         v = float(values[e])
         cs[e], sn[e] = sincos(v + 0.0 if plus_zero else v)
     return cs, sn
+
+
+@njit(cache=True)
+def _all_true(ok):
+    """Whether every entry of the bool array ok is True (the blocks' checks)."""
+    for b in range(ok.shape[0]):
+        if not ok[b]:
+            return False
+    return True
 
 
 @njit(cache=True, inline="always")
@@ -400,9 +408,8 @@ def _fk_block(k0, k1, ints, floats, consts, rj, q, ci, cv, limits, check, out):
 
 
 # The serial kernels are the blocks' functions themselves (:func:`_fk_block`, :func:`_jac_block`,
-# called with the whole range ``0, N``) and the parallel ones run ranges of blocks of them on
-# threads (:func:`kinrel._numba.threads.run_ranges`): one compiled copy of the block code each
-# (a Numba parallel loop compiled it again, with its own machinery: seconds of a first run).
+# called with the whole range ``0, N``) and the parallel ones loop over blocks of them: one
+# compiled copy of the block code each (a function around it, serial, compiled it once more).
 # Every kernel takes the chain's arrays packed, gathered once per model by the caller
 # (:mod:`kinrel.geometry.kinematics`): ``ints`` (kinds, joints, cidx; the Jacobian's kinds,
 # joints, params, cidx) and ``floats`` (values and the cosines and sines cs, sn of its free
@@ -412,22 +419,15 @@ def _fk_block(k0, k1, ints, floats, consts, rj, q, ci, cv, limits, check, out):
 # (ci, cv) of :func:`_user_block`, which it converts and checks (``check``: 0 nothing, 1 finite,
 # 2 finite and inside ``limits``) block by block as it computes, and returns whether all passed
 # (the caller then reports what did not).
-@njit(cache=True, nogil=True)
-def _fk_blocks(b0, b1, ints, floats, consts, rj, q, ci, cv, limits, check, out, ok):
-    """FK of the blocks b0 .. b1 - 1 of :data:`_BLOCK` poses of q (:func:`_fk_block` each; ok[b]:
-    whether block b passed the check): the work :func:`fk_parallel` runs on threads."""
+@njit(cache=True, parallel=True)
+def fk_parallel(ints, floats, consts, rj, q, ci, cv, limits, check, out):
+    """FK of joint angles q (N, n) into out (N, 4, 4), blocks of :data:`_BLOCK` poses in parallel."""
     N = q.shape[0]
-    for b in range(b0, b1):
+    nblk = (N + _BLOCK - 1) // _BLOCK
+    ok = np.ones(nblk, np.bool_)
+    for b in prange(nblk):
         ok[b] = _fk_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), ints, floats, consts, rj, q, ci, cv, limits, check, out)
-
-
-def fk_parallel(ints, floats, consts, rj, q, ci, cv, limits, check, out) -> bool:
-    """FK of joint angles q (N, n) into out (N, 4, 4), blocks of :data:`_BLOCK` poses on threads
-    (:func:`kinrel._numba.threads.run_ranges`); whether every block passed the check."""
-    nblk = (q.shape[0] + _BLOCK - 1) // _BLOCK
-    ok = np.zeros(nblk, np.bool_)
-    run_ranges(_fk_blocks, nblk, ints, floats, consts, rj, q, ci, cv, limits, check, out, ok)
-    return bool(ok.all())
+    return _all_true(ok)
 
 
 @njit(cache=True)
@@ -562,20 +562,14 @@ def _jac_block(k0, k1, ints, floats, consts, q, ci, cv, limits, check, coupling,
     return True
 
 
-@njit(cache=True, nogil=True)
-def _jac_blocks(b0, b1, ints, floats, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp, T, ok):
-    """Both Jacobians of the blocks b0 .. b1 - 1 of :data:`_BLOCK` poses (:func:`_jac_block` each;
-    ok[b] as in :func:`_fk_blocks`): the work :func:`jac_parallel` runs on threads."""
-    N = q.shape[0]
-    for b in range(b0, b1):
-        ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), ints, floats, consts, q, ci, cv, limits, check, coupling,
-                           tool_frame, Jq, Jp, T)
-
-
-def jac_parallel(ints, floats, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp, T) -> bool:
+@njit(cache=True, parallel=True)
+def jac_parallel(ints, floats, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp, T):
     """Both Jacobians of joint angles q (as :func:`fk_parallel`); Jq with respect to the user
     joints; the poses in T unless it is empty."""
-    nblk = (q.shape[0] + _BLOCK - 1) // _BLOCK
-    ok = np.zeros(nblk, np.bool_)
-    run_ranges(_jac_blocks, nblk, ints, floats, consts, q, ci, cv, limits, check, coupling, tool_frame, Jq, Jp, T, ok)
-    return bool(ok.all())
+    N = q.shape[0]
+    nblk = (N + _BLOCK - 1) // _BLOCK
+    ok = np.ones(nblk, np.bool_)
+    for b in prange(nblk):
+        ok[b] = _jac_block(b * _BLOCK, min(N, (b + 1) * _BLOCK), ints, floats, consts, q, ci, cv, limits, check, coupling,
+                           tool_frame, Jq, Jp, T)
+    return _all_true(ok)

@@ -32,7 +32,6 @@ import numba
 import numpy as np
 
 from kinrel._numba.special import SQRT2PI, ndtr, ndtrc, ndtri, npdf
-from kinrel._numba.threads import run_ranges
 
 WINDOW = 8.5  # |z| beyond this carries < 2e-17 of mass; clipped in quadrature levels
 RANK_TOL = 1e-12  # eigenvalues below this fraction of the largest are treated as zero
@@ -573,20 +572,13 @@ def quad_marginal(H, c, Ah, mu, S):
     return lk, dl, t, Vk, HA
 
 
-def batch_kernel(qH, qc, qA, qk, rG, rlo, rhi, means, *args) -> None:
-    """The analytic probability of every pose of a batch (:func:`batch_range`) on threads
-    (:func:`kinrel._numba.threads.run_ranges`: a Numba parallel loop compiled the whole body again,
-    with the parfor machinery, some ten seconds of a first map); the same results for any thread count."""
-    run_ranges(batch_range, means.shape[0], qH, qc, qA, qk, rG, rlo, rhi, means, *args)
-
-
-@numba.njit(cache=True, nogil=True)
-def batch_range(t0, t1, qH, qc, qA, qk, rG, rlo, rhi, means, covs, d1, w1, o1, d2, w2, o2, d3, w3, o3, d4, w4, o4,
-                xg, wg, go, rtol, atol, out_in, out_f, out_e, out_fast):
-    """Poses t0 .. t1 - 1 of :func:`batch_kernel`: (inside, outside, error, fast) into the outputs, each pose its own."""
+@numba.njit(cache=True, parallel=True)
+def batch_kernel(qH, qc, qA, qk, rG, rlo, rhi, means, covs, d1, w1, o1, d2, w2, o2, d3, w3, o3, d4, w4, o4,
+              xg, wg, go, rtol, atol, out_in, out_f, out_e, out_fast):
+    n = means.shape[0]
     nq = qH.shape[0]
     nr = rG.shape[0]
-    for p in range(t0, t1):
+    for p in numba.prange(n):
         mu = means[p]
         S = covs[p]
         nc = nq + nr

@@ -583,25 +583,15 @@ def _lane_points(Z, i0, n, uniform, Zl):
                 Zl[j, l] = 0.0
 
 
-# The parallel kernels below each come as a serial GIL-free kernel over a range of blocks
-# (``*_blocks(b0, b1, ...)``, each block's outputs its own) and a Python function that runs it
-# on threads (kinrel._numba.threads.run_ranges): a Numba parallel loop compiled its body again,
-# with the parfor machinery, several seconds of a first run each; the results are the same for
-# any thread count.
-def _eval_points(Z, *args) -> None:
-    """Margins of the exact (and linear) pose at given points (:func:`_eval_points_blocks`, 1024 points a block)."""
-    run_ranges(_eval_points_blocks, (Z.shape[0] + 1023) // 1024, Z, *args)
-
-
-@nb.njit(cache=True, nogil=True)
-def _eval_points_blocks(b0, b1, Z, uniform, do_lin, kinds, vals, c0, s0, pmap, cidx, consts, means, codes, lpar, ldiag,
-                        orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, out_m, out_ml):
+@nb.njit(cache=True, parallel=True)
+def _eval_points(Z, uniform, do_lin, kinds, vals, c0, s0, pmap, cidx, consts,
+                 means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, out_m, out_ml):
     """Margins of the exact (and linear) pose at given points: independent standard
-    normals Z (n, k), or uniforms when ``uniform`` (mapped by the inverse normal CDF); blocks
-    b0 .. b1 - 1 of 1024 points."""
+    normals Z (n, k), or uniforms when ``uniform`` (mapped by the inverse normal CDF)."""
     n, k = Z.shape
     L = LANES
-    for b in range(b0, b1):
+    nblk = (n + 1023) // 1024
+    for b in nb.prange(nblk):
         Zl = np.empty((k, L))
         E = np.empty((k, L))
         P = np.empty((12, L))
@@ -624,18 +614,14 @@ def _eval_points_blocks(b0, b1, Z, uniform, do_lin, kinds, vals, c0, s0, pmap, c
                     out_ml[g0 + l] = M[l]
 
 
-def _inside_points(Z, *args) -> None:
-    """Per-1024-block counts at points Z (:func:`_inside_points_blocks`)."""
-    run_ranges(_inside_points_blocks, (Z.shape[0] + 1023) // 1024, Z, *args)
-
-
-@nb.njit(cache=True, nogil=True)
-def _inside_points_blocks(b0, b1, Z, uniform, kinds, vals, c0, s0, pmap, cidx, consts,
-                          means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, out):
-    """Per-1024-block counts (inside, inside position part, inside orientation part) at points Z, blocks b0 .. b1 - 1."""
+@nb.njit(cache=True, parallel=True)
+def _inside_points(Z, uniform, kinds, vals, c0, s0, pmap, cidx, consts,
+                   means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, out):
+    """Per-1024-block counts (inside, inside position part, inside orientation part) at points Z."""
     n, k = Z.shape
     L = LANES
-    for b in range(b0, b1):
+    nblk = (n + 1023) // 1024
+    for b in nb.prange(nblk):
         Zl = np.empty((k, L))
         E = np.empty((k, L))
         P = np.empty((12, L))
@@ -659,13 +645,20 @@ def _inside_points_blocks(b0, b1, Z, uniform, kinds, vals, c0, s0, pmap, cidx, c
         out[b, 2] = nori
 
 
+# _dev_samples comes as a serial GIL-free kernel over a range of blocks (_dev_samples_blocks,
+# each block's outputs its own) and a Python function that runs it on threads
+# (kinrel._numba.threads.run_ranges): as a Numba parallel loop its body was compiled again, with
+# the parfor machinery, some 4 s of a first report; the samples are the same for any thread
+# count, and it runs as fast (measured back to back). The other kernels here stay parallel
+# loops: as ordinary kernels the point kernels ran 5-15 % slower, the analytic batch a quarter
+# and the directional IS (rare.py) four times.
 def _dev_samples(*args) -> None:
     """Deviation vectors, parameters and membership of samples start.. (:func:`_dev_samples_blocks`, 4096 a block)."""
     X = args[-3]
     run_ranges(_dev_samples_blocks, (X.shape[0] + 4095) // 4096, *args)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _dev_samples_blocks(b0, b1, key, start, kinds, vals, c0, s0, pmap, cidx, consts, means, codes, lpar, ldiag, orow,
                         ocol, oval, nonnormal, dcodes, dparams, J, qM, qo, qptr, rG, rlo, rhi, X, E, inside):
     """Deviation vectors X (n, 6), parameters E (n, k) and membership of samples start..,
@@ -695,18 +688,13 @@ def _dev_samples_blocks(b0, b1, key, start, kinds, vals, c0, s0, pmap, cidx, con
                     E[i, j] = El[j, l]
 
 
-def _cell_deviations(E, kinds, vals, *args) -> None:
-    """Exact deviations and membership of explicit parameter draws (:func:`_cell_deviations_blocks`)."""
-    run_ranges(_cell_deviations_blocks, vals.shape[0] * ((E.shape[1] + 255) // 256), E, kinds, vals, *args)
-
-
-@nb.njit(cache=True, nogil=True)
-def _cell_deviations_blocks(t0, t1, E, kinds, vals, c0, s0, pmap, cidx, consts, dcodes, dparams, X, inside):
-    """Exact deviations X (C, N, 6) and membership of explicit parameter draws E (C, N, k):
-    tasks t0 .. t1 - 1, task t the cell t // nb_ and its block t % nb_ of 256 draws."""
+@nb.njit(cache=True, parallel=True)
+def _cell_deviations(E, kinds, vals, c0, s0, pmap, cidx, consts, dcodes, dparams, X, inside):
+    """Exact deviations X (C, N, 6) and membership of explicit parameter draws E (C, N, k)."""
+    C = vals.shape[0]
     N = E.shape[1]
     nb_ = (N + 255) // 256
-    for t in range(t0, t1):
+    for t in nb.prange(C * nb_):
         c = t // nb_
         b = t % nb_
         R = np.empty((3, 3))

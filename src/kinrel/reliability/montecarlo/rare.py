@@ -26,7 +26,6 @@ import numpy as np
 
 from kinrel._core.validation import KinrelError, check_choice
 from kinrel._numba.rng import ZIG_R, ZIG_X, normals_block, seed_key, std_normal, stream_state
-from kinrel._numba.threads import run_ranges
 from kinrel.domains.encoding import margin_encoded
 from kinrel.reliability.montecarlo.compile import Compiled
 from kinrel.reliability.montecarlo.kernels import _deviation, _params_from_z, _pose
@@ -74,21 +73,15 @@ def _g_ray(r, u, z, e, R, p, x, kinds, vals, c0, s0, pmap, cidx, consts,
     return margin_encoded(dcodes, dparams, x)
 
 
-def _directional(key, start, ndir, *args) -> None:
-    """Conditional failure probability along ``ndir`` random directions (:func:`_directional_blocks`
-    on threads, :func:`kinrel._numba.threads.run_ranges`; the same results for any thread count)."""
-    run_ranges(_directional_blocks, (ndir + 255) // 256, key, start, ndir, *args)
-
-
-@nb.njit(cache=True, nogil=True)
-def _directional_blocks(b0, b1, key, start, ndir, rmax, nstep, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
-                        means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J,
-                        qM, qo, qptr, rG, rlo, rhi, out_p, out_eval, out_roots):
-    """Conditional failure probability along ``ndir`` random directions (exact radial law),
-    blocks b0 .. b1 - 1 of 256 directions."""
+@nb.njit(cache=True, parallel=True)
+def _directional(key, start, ndir, rmax, nstep, zx, zr, kinds, vals, c0, s0, pmap, cidx, consts,
+                 means, codes, lpar, ldiag, orow, ocol, oval, nonnormal, dcodes, dparams, J,
+                 qM, qo, qptr, rG, rlo, rhi, out_p, out_eval, out_roots):
+    """Conditional failure probability along ``ndir`` random directions (exact radial law)."""
     k = means.shape[0]
+    nblk = (ndir + 255) // 256
     h = rmax / nstep
-    for b in range(b0, b1):
+    for b in nb.prange(nblk):
         u = np.empty(k)
         z = np.empty(k)
         e = np.empty(k)
