@@ -203,12 +203,11 @@ def lane_rotate(P, kd, C, S):
 
 
 @njit(cache=True, inline="always")
-def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, store):
+def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, F, store):
     """The pose (R row-major, p) of pose ``k`` (mechanical angles qm[k]), elementary by elementary:
-    a joint adds its angle to the value, a free elementary's value is ``values[e] + 0.0``
-    (``plus_zero``, the FK's) or ``values[e]`` (the Jacobian's); a free rotation's cosine and sine
-    are cs[e], sn[e] (:func:`free_trig`), a joint's :func:`sincos`. With ``store``, F[e] (12,)
-    is the frame before elementary e.
+    a joint adds its angle to the value, a free translation's value is ``values[e] + 0.0`` (no
+    -0.0); a free rotation's cosine and sine are cs[e], sn[e] (:func:`free_trig`), a joint's
+    :func:`sincos`. With ``store``, F[e] (12,) is the frame before elementary e.
 
     The arrays are read here, in the loop, and only scalars go to the inlined chain operations:
     an array passed to an inlined call in the loop cost reference counting (atomic operations)
@@ -238,7 +237,7 @@ def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, s
                 consts[ci, 2, 0], consts[ci, 2, 1], consts[ci, 2, 2], consts[ci, 0, 3], consts[ci, 1, 3], consts[ci, 2, 3],
                 r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
         elif kd < 3:
-            v = values[e] + qm[k, j] if j >= 0 else (values[e] + 0.0 if plus_zero else values[e])
+            v = values[e] + qm[k, j] if j >= 0 else values[e] + 0.0
             p0, p1, p2 = times_trans(kd, v, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
         else:
             if j >= 0:
@@ -254,7 +253,7 @@ def _forward(k, kinds, values, joints, cidx, consts, cs, sn, qm, plus_zero, F, s
 def _fk_pose(k, kinds, values, joints, cidx, consts, cs, sn, qm, out):
     """out[k] = FK of pose ``k`` (mechanical angles qm[k]); cs/sn from :func:`free_trig`."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
-        k, kinds, values, joints, cidx, consts, cs, sn, qm, True, out[k], False)
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, out[k], False)
     _store_pose(out, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
 
 
@@ -458,7 +457,7 @@ def _jac_pose(k, kinds, values, joints, params, cidx, consts, cs, sn, qm, tool_f
     """
     E = kinds.shape[0]
     r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2 = _forward(
-        k, kinds, values, joints, cidx, consts, cs, sn, qm, True, F, True)
+        k, kinds, values, joints, cidx, consts, cs, sn, qm, F, True)
     if T.shape[0] > 0:
         _store_pose(T, k, r00, r01, r02, r10, r11, r12, r20, r21, r22, p0, p1, p2)
     for e in range(E):
