@@ -29,7 +29,6 @@ joint transforms.
 """
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
@@ -37,6 +36,7 @@ import numpy as np
 from kinrel._core.validation import check_choice
 from kinrel.geometry.model import RobotModel
 from kinrel.geometry.rotations import make_transform, rotx, roty, rotz
+from kinrel.geometry.structure import screw_chain
 
 __all__ = ["get_robot", "robot_names", "ROBOTS", "fanuc_urdf_origins"]
 
@@ -53,18 +53,6 @@ def fanuc_urdf_origins(L2: float, L4: float) -> np.ndarray:
     return np.array([[0, 0, 0], [0.050, 0, 0], [0, 0, L2], [0, 0, 0.035], [L4, 0, 0], [0.080, 0, 0]], dtype=float)
 
 
-def _dh_chain_at(a: np.ndarray, d: np.ndarray, alpha: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """The standard DH chain ``prod_i Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)`` (4, 4) at one set
-    of joint angles, in plain NumPy: a catalogue entry is built without compiling the FK
-    kernels (a second of every first run that never asks for a pose)."""
-    T = np.eye(4)
-    for ai, di, al, th in zip(a, d, alpha, theta):
-        ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
-        T = T @ np.array([[ct, -st * ca, st * sa, ai * ct], [st, ct * ca, -ct * sa, ai * st], [0.0, sa, ca, di],
-                          [0.0, 0.0, 0.0, 1.0]])
-    return T
-
-
 def _fanuc(name: str, L2: float, L4: float, j3_max_deg: float, title: str) -> RobotModel:
     """An LR Mate 200iD-family arm of upper-arm length ``L2``, forearm ``L4`` (m) and J3 upper limit (deg)."""
     a = np.array([0.050, L2, 0.035, 0, 0, 0])
@@ -75,7 +63,9 @@ def _fanuc(name: str, L2: float, L4: float, j3_max_deg: float, title: str) -> Ro
     # faceplate at zero joints, from the joint origins: position sum of origins, rotation tool0
     p0 = fanuc_urdf_origins(L2, L4).sum(axis=0)
     T_face0 = make_transform(_R_TOOL0, p0)
-    T6_0 = _dh_chain_at(a, d, alpha, offset)
+    # the chain at zero in NumPy (screw_chain), not the compiled FK: a catalogue entry is built
+    # without compiling the FK kernels (a second of every first run that never asks for a pose)
+    T6_0 = screw_chain(RobotModel("tmp", "dh", a=a, d=d, alpha=alpha, offset=offset)).home
     tool = np.linalg.inv(T6_0) @ T_face0
     tool = np.round(tool, 15)  # exact entries are 0, +-1, 0 m: remove 1e-17 noise
     coupling = np.eye(6)
