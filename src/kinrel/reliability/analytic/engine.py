@@ -73,9 +73,10 @@ def _gchi2(lam: np.ndarray, delta: np.ndarray, t: float, rtol: float, atol: floa
     return gchi2_adapt(lam, delta, float(t), dirs, wts, offs, rtol, atol)
 
 
-def row_moments(r: Row, mu: np.ndarray, S: np.ndarray) -> tuple[float, float]:
-    """Mean and variance of the row's ``g . x`` under N(mu, S)."""
-    return float(r.g @ mu), float(r.g @ S @ r.g)
+def row_moments(rows: list[Row], mu: np.ndarray, S: np.ndarray) -> tuple[list[float], list[float]]:
+    """Means and variances of the rows' ``g . x`` under N(mu, S), all rows at once."""
+    Gm = np.array([r.g for r in rows])
+    return (Gm @ mu).tolist(), np.einsum("ij,ij->i", Gm @ S, Gm).tolist()
 
 
 def _row_marginal(r: Row, m: float, v: float) -> tuple[float, float]:
@@ -236,10 +237,8 @@ def moments(quads: list[Quad], rows: list[Row], mu: np.ndarray, S: np.ndarray) -
     for q in quads:
         parts = quad_parts(q, mu, S)
         out[id(q)] = (*quad_marginal(q, mu, S, parts), parts)
-    if rows:  # every row's g . mu and g S g at once (row_moments, vectorised)
-        Gm = np.array([r.g for r in rows])
-        ms = (Gm @ mu).tolist()
-        vs = np.einsum("ij,ij->i", Gm @ S, Gm).tolist()
+    if rows:
+        ms, vs = row_moments(rows, mu, S)
         out.update({id(r): (m, v) for r, m, v in zip(rows, ms, vs)})
     return out
 
