@@ -216,7 +216,6 @@ def normals_lanes(key, i0, S, Z):
                 Z[j, l] = z
 
 
-
 def normals_block(key, start, out, zx, zr) -> None:
     """Fill ``out`` (n, k) with the standard normals of samples start..start+n-1: row r is
     std_normal's sequence on stream_state(key, start + r), drawn 64 rows at a time by

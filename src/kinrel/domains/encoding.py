@@ -435,8 +435,6 @@ def contains_lanes_of(codes, params, P, F, ksph, kell, kcyl, kbox, kabd, kaba, k
         F[2, l] = F[2, l] & F[0, l] & F[1, l]
 
 
-
-
 @numba.njit(cache=True)
 def contains_lanes(codes, params, P, F):
     """Membership of pose lanes (see the section notes), by constraint group.

@@ -374,7 +374,6 @@ def _lane_pose(kinds, vals, c0, s0, pmap, cidx, consts, E, P, W):
         t += 1
 
 
-
 @nb.njit(cache=True, inline="always")
 def _lane_x(P, l):
     """The deviation vector (dp, log R_dev) of lane l."""
